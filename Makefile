@@ -1,0 +1,48 @@
+# Two entry points for a fresh machine: `make demo` and `make test`.
+# Each creates .venv if it is missing, installs the project (and, for the tests, the system
+# packages they need), then runs.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test lint format system-deps regen bench bench-quick clean
+
+$(BIN)/python:
+	$(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+
+$(STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/pip install -q -e ".[test]"
+	touch $(STAMP)
+
+# System packages for the firmware tests: gcc (host build) and gcc-arm-none-eabi (board
+# compile check). Installed with apt-get when missing (root on the project's machines).
+system-deps:
+	@command -v gcc >/dev/null && command -v arm-none-eabi-gcc >/dev/null || { \
+	  echo "installing gcc-arm-none-eabi (apt-get)"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+	    gcc gcc-arm-none-eabi libnewlib-arm-none-eabi >/dev/null; }
+
+demo: $(STAMP)
+	$(BIN)/coupled-ik demo
+
+test: $(STAMP) system-deps
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+format: $(STAMP)
+	$(BIN)/ruff format .
+	$(BIN)/ruff check --fix .
+
+# Regenerate the committed URDFs and profiles under robots/ from the default profiles.
+regen: $(STAMP)
+	$(BIN)/coupled-ik regen
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache

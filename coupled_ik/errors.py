@@ -57,8 +57,13 @@ class ModelError(CoupledIKError):
 class RecordingError(CoupledIKError):
     """A recording that cannot be read as one: names the file, the line or column."""
 
-    def __init__(self, message: str, path: str | None = None, line: int | None = None,
-                 column: str | None = None):
+    def __init__(
+        self,
+        message: str,
+        path: str | None = None,
+        line: int | None = None,
+        column: str | None = None,
+    ):
         self.path = None if path is None else str(path)
         self.line = line
         self.column = column

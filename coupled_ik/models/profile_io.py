@@ -1,0 +1,124 @@
+"""Reading and validating YAML profiles: errors that name the file and the key."""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from coupled_ik.errors import ProfileError
+
+
+def load_yaml(path: str | os.PathLike) -> Any:
+    """``yaml.safe_load`` of a file, with :class:`ProfileError` for missing or bad files."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except FileNotFoundError as exc:
+        raise ProfileError("file not found", path=str(p)) from exc
+    except OSError as exc:
+        raise ProfileError(f"cannot read file ({exc.strerror})", path=str(p)) from exc
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ProfileError(f"not valid YAML{line}: {exc}", path=str(p)) from exc
+    if not isinstance(data, Mapping):
+        raise ProfileError("expected a mapping at the top level", path=str(p))
+    return data
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> None:
+    """Write a text file atomically (temporary file in the same folder, then rename)."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, p)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def dump_yaml(path: str | os.PathLike, data: Mapping, header: str = "") -> None:
+    text = yaml.safe_dump(dict(data), sort_keys=False, default_flow_style=None)
+    write_text_atomic(path, (header + "\n" if header else "") + text)
+
+
+class Reader:
+    """Typed access to a nested mapping, raising :class:`ProfileError` with file and key."""
+
+    def __init__(self, data: Any, path: str | None = None, prefix: str = ""):
+        self.data = data
+        self.path = path
+        self.prefix = prefix
+
+    def key(self, k: str) -> str:
+        return f"{self.prefix}.{k}" if self.prefix else k
+
+    def error(self, message: str, k: str | None = None) -> ProfileError:
+        return ProfileError(message, path=self.path, key=self.key(k) if k else self.prefix or None)
+
+    def has(self, k: str) -> bool:
+        return isinstance(self.data, Mapping) and k in self.data
+
+    def sub(self, k: str) -> Reader:
+        if not self.has(k):
+            raise self.error("missing", k)
+        v = self.data[k]
+        if not isinstance(v, Mapping):
+            raise self.error("expected a mapping", k)
+        return Reader(v, self.path, self.key(k))
+
+    def number(self, k: str, lo: float = -math.inf, hi: float = math.inf) -> float:
+        if not self.has(k):
+            raise self.error("missing", k)
+        return check_number(self.data[k], self, k, lo, hi)
+
+    def vector(self, k: str, n: int, lo: float = -math.inf, hi: float = math.inf) -> list[float]:
+        if not self.has(k):
+            raise self.error("missing", k)
+        v = self.data[k]
+        if isinstance(v, Mapping) and n == 3 and set(v) >= {"x", "y", "z"}:
+            v = [v["x"], v["y"], v["z"]]
+        if not isinstance(v, list | tuple) or len(v) != n:
+            raise self.error(f"expected a list of {n} numbers, got {v!r}", k)
+        return [check_number(x, self, k, lo, hi) for x in v]
+
+    def choice(self, k: str, options: tuple[str, ...], default: str | None = None) -> str:
+        if not self.has(k):
+            if default is not None:
+                return default
+            raise self.error("missing", k)
+        v = self.data[k]
+        if v not in options:
+            raise self.error(f"expected one of {', '.join(options)}, got {v!r}", k)
+        return v
+
+    def only(self, allowed: tuple[str, ...]) -> None:
+        """Reject unknown keys (typos must not be silently ignored)."""
+        if not isinstance(self.data, Mapping):
+            raise self.error("expected a mapping")
+        for k in self.data:
+            if k not in allowed:
+                raise self.error(f"unknown key; expected one of {', '.join(allowed)}", str(k))
+
+
+def check_number(v: Any, r: Reader, k: str, lo: float, hi: float) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise r.error(f"expected a number, got {v!r}", k)
+    x = float(v)
+    if not math.isfinite(x) or not lo <= x <= hi:
+        raise r.error(f"expected a finite number in [{lo:g}, {hi:g}], got {x:g}", k)
+    return x

@@ -39,8 +39,14 @@ def crc16_ccitt_false(data: bytes) -> int:
     return crc
 
 
-def frame(seq: int, ts: int, values: list[int], version: int = VERSION, length: int | None = None,
-          crc_xor: int = 0) -> bytes:
+def frame(
+    seq: int,
+    ts: int,
+    values: list[int],
+    version: int = VERSION,
+    length: int | None = None,
+    crc_xor: int = 0,
+) -> bytes:
     """A frame; length/version/crc_xor forge broken ones (CRC computed over what is sent)."""
     payload = struct.pack("<IQ", seq, ts) + struct.pack(f"<{len(values)}H", *values)
     ln = len(payload) if length is None else length
@@ -59,9 +65,20 @@ F2 = frame(2, 2000, [v + 1 for v in V10])
 F3 = frame(3, 3000, [v + 2 for v in V10])
 
 
-def case(name: str, data: bytes, frames: list[dict], *, lines: list[str] | None = None,
-         crc_errors: int = 0, bad_length: int = 0, bad_version: int = 0, text_bytes: int = 0,
-         skipped_bytes: int = 0, pending: int = 0, note: str = "") -> dict:
+def case(
+    name: str,
+    data: bytes,
+    frames: list[dict],
+    *,
+    lines: list[str] | None = None,
+    crc_errors: int = 0,
+    bad_length: int = 0,
+    bad_version: int = 0,
+    text_bytes: int = 0,
+    skipped_bytes: int = 0,
+    pending: int = 0,
+    note: str = "",
+) -> dict:
     lines = lines or []
     frame_bytes = sum(4 + 12 + 2 * len(fr["values"]) + 2 for fr in frames)
     stats = {
@@ -78,8 +95,15 @@ def case(name: str, data: bytes, frames: list[dict], *, lines: list[str] | None 
     total = frame_bytes + text_bytes + skipped_bytes + pending
     if total != len(data):
         raise SystemExit(f"case {name}: accounting {total} != {len(data)} bytes; fix the case")
-    return {"name": name, "note": note, "hex": data.hex(), "frames": frames, "lines": lines,
-            "stats": stats, "pending": pending}
+    return {
+        "name": name,
+        "note": note,
+        "hex": data.hex(),
+        "frames": frames,
+        "lines": lines,
+        "stats": stats,
+        "pending": pending,
+    }
 
 
 def frame_cases() -> list[dict]:
@@ -90,36 +114,87 @@ def frame_cases() -> list[dict]:
     return [
         case("single_frame_10ch", F1, [f(1, 1000, V10)]),
         case("one_channel", frame(0, 0, [4095]), [f(0, 0, [4095])]),
-        case("max_channels_wraps", frame(0xFFFFFFFF, (1 << 40) + 5, v32),
-             [f(0xFFFFFFFF, (1 << 40) + 5, v32)],
-             note="32 channels, largest sequence, timestamp above 2^32"),
-        case("sync_bytes_inside_payload", frame(0x5AA55AA5, 0xA55AA55A, vsync),
-             [f(0x5AA55AA5, 0xA55AA55A, vsync)]),
-        case("three_frames_back_to_back", F1 + F2 + F3,
-             [f(1, 1000, V10), f(2, 2000, [v + 1 for v in V10]),
-              f(3, 3000, [v + 2 for v in V10])]),
-        case("garbage_before_frame", bytes([0x00, 0xFF, 0x13, 0xA5, 0x00]) + F1,
-             [f(1, 1000, V10)], skipped_bytes=5,
-             note="A5 not followed by 5A is garbage"),
-        case("crc_error_then_good", bad_crc + F2, [f(2, 2000, [v + 1 for v in V10])],
-             crc_errors=1, skipped_bytes=38),
-        case("bad_version_then_good", bad_ver + F2, [f(2, 2000, [v + 1 for v in V10])],
-             bad_version=1, skipped_bytes=38),
-        case("bad_length_odd", frame(1, 1000, V10, length=31) + F2,
-             [f(2, 2000, [v + 1 for v in V10])], bad_length=1, skipped_bytes=38),
-        case("bad_length_zero_channels", frame(1, 1000, V10, length=12) + F2,
-             [f(2, 2000, [v + 1 for v in V10])], bad_length=1, skipped_bytes=38),
-        case("bad_length_too_many_channels", frame(1, 1000, V10, length=78) + F2,
-             [f(2, 2000, [v + 1 for v in V10])], bad_length=1, skipped_bytes=38),
-        case("truncated", F1[:33], [], pending=33,
-             note="the decoder waits for the rest; nothing counted yet"),
-        case("truncated_then_good", F1[:33] + F2, [f(2, 2000, [v + 1 for v in V10])],
-             crc_errors=1, skipped_bytes=33,
-             note="the cut frame swallows the head of the next one until its CRC fails"),
-        case("length_corrupted_swallows_next", F1[:3] + bytes([76]) + F1[4:] + F2 + F3,
-             [f(2, 2000, [v + 1 for v in V10]), f(3, 3000, [v + 2 for v in V10])],
-             crc_errors=1, skipped_bytes=38,
-             note="a length byte hit by noise (32 -> 76) delays, but does not lose, the next"),
+        case(
+            "max_channels_wraps",
+            frame(0xFFFFFFFF, (1 << 40) + 5, v32),
+            [f(0xFFFFFFFF, (1 << 40) + 5, v32)],
+            note="32 channels, largest sequence, timestamp above 2^32",
+        ),
+        case(
+            "sync_bytes_inside_payload",
+            frame(0x5AA55AA5, 0xA55AA55A, vsync),
+            [f(0x5AA55AA5, 0xA55AA55A, vsync)],
+        ),
+        case(
+            "three_frames_back_to_back",
+            F1 + F2 + F3,
+            [f(1, 1000, V10), f(2, 2000, [v + 1 for v in V10]), f(3, 3000, [v + 2 for v in V10])],
+        ),
+        case(
+            "garbage_before_frame",
+            bytes([0x00, 0xFF, 0x13, 0xA5, 0x00]) + F1,
+            [f(1, 1000, V10)],
+            skipped_bytes=5,
+            note="A5 not followed by 5A is garbage",
+        ),
+        case(
+            "crc_error_then_good",
+            bad_crc + F2,
+            [f(2, 2000, [v + 1 for v in V10])],
+            crc_errors=1,
+            skipped_bytes=38,
+        ),
+        case(
+            "bad_version_then_good",
+            bad_ver + F2,
+            [f(2, 2000, [v + 1 for v in V10])],
+            bad_version=1,
+            skipped_bytes=38,
+        ),
+        case(
+            "bad_length_odd",
+            frame(1, 1000, V10, length=31) + F2,
+            [f(2, 2000, [v + 1 for v in V10])],
+            bad_length=1,
+            skipped_bytes=38,
+        ),
+        case(
+            "bad_length_zero_channels",
+            frame(1, 1000, V10, length=12) + F2,
+            [f(2, 2000, [v + 1 for v in V10])],
+            bad_length=1,
+            skipped_bytes=38,
+        ),
+        case(
+            "bad_length_too_many_channels",
+            frame(1, 1000, V10, length=78) + F2,
+            [f(2, 2000, [v + 1 for v in V10])],
+            bad_length=1,
+            skipped_bytes=38,
+        ),
+        case(
+            "truncated",
+            F1[:33],
+            [],
+            pending=33,
+            note="the decoder waits for the rest; nothing counted yet",
+        ),
+        case(
+            "truncated_then_good",
+            F1[:33] + F2,
+            [f(2, 2000, [v + 1 for v in V10])],
+            crc_errors=1,
+            skipped_bytes=33,
+            note="the cut frame swallows the head of the next one until its CRC fails",
+        ),
+        case(
+            "length_corrupted_swallows_next",
+            F1[:3] + bytes([76]) + F1[4:] + F2 + F3,
+            [f(2, 2000, [v + 1 for v in V10]), f(3, 3000, [v + 2 for v in V10])],
+            crc_errors=1,
+            skipped_bytes=38,
+            note="a length byte hit by noise (32 -> 76) delays, but does not lose, the next",
+        ),
         case("sync_at_end", F1 + b"\xa5", [f(1, 1000, V10)], pending=1),
         case("header_at_end", F1 + b"\xa5\x5a\x01", [f(1, 1000, V10)], pending=3),
     ]
@@ -127,25 +202,49 @@ def frame_cases() -> list[dict]:
 
 def text_cases() -> list[dict]:
     return [
-        case("replies_around_frame", b"PONG\r\n" + F1 + b"OK RATE 100\r\n", [f(1, 1000, V10)],
-             lines=["PONG", "OK RATE 100"], text_bytes=19),
-        case("unterminated_text_before_frame", b"PON" + F1, [f(1, 1000, V10)],
-             skipped_bytes=3),
-        case("garbage_inside_line", b"PO\x00NG\n", [], lines=["NG"], text_bytes=3,
-             skipped_bytes=3, note="a non-text byte spoils the line so far"),
+        case(
+            "replies_around_frame",
+            b"PONG\r\n" + F1 + b"OK RATE 100\r\n",
+            [f(1, 1000, V10)],
+            lines=["PONG", "OK RATE 100"],
+            text_bytes=19,
+        ),
+        case("unterminated_text_before_frame", b"PON" + F1, [f(1, 1000, V10)], skipped_bytes=3),
+        case(
+            "garbage_inside_line",
+            b"PO\x00NG\n",
+            [],
+            lines=["NG"],
+            text_bytes=3,
+            skipped_bytes=3,
+            note="a non-text byte spoils the line so far",
+        ),
         case("empty_lines", b"\r\n\n", [], skipped_bytes=3),
         case("line_of_128", b"B" * 128 + b"\n", [], lines=["B" * 128], text_bytes=129),
-        case("line_of_129", b"C" * 129 + b"\n", [], skipped_bytes=130,
-             note="one byte over GLOVE_TEXT_MAX: the whole line is garbage"),
-        case("line_too_long", b"A" * 200 + b"\n" + b"PONG\n", [], lines=["PONG"],
-             text_bytes=5, skipped_bytes=201),
+        case(
+            "line_of_129",
+            b"C" * 129 + b"\n",
+            [],
+            skipped_bytes=130,
+            note="one byte over GLOVE_TEXT_MAX: the whole line is garbage",
+        ),
+        case(
+            "line_too_long",
+            b"A" * 200 + b"\n" + b"PONG\n",
+            [],
+            lines=["PONG"],
+            text_bytes=5,
+            skipped_bytes=201,
+        ),
         case("unterminated_text_at_end", b"INF", [], pending=3),
     ]
 
 
 def command_cases() -> dict:
-    info = ("INFO fw=1.0.0 protocol=1 channels=10 adc_bits=12 oversample=8 rate=100 "
-            "max_rate=2000 map=" + ",".join(DEFAULT_MAP))
+    info = (
+        "INFO fw=1.0.0 protocol=1 channels=10 adc_bits=12 oversample=8 rate=100 "
+        "max_rate=2000 map=" + ",".join(DEFAULT_MAP)
+    )
     bad_rate = "ERR BAD_ARG RATE expects one integer in 0..2000 Hz"
     steps = [
         ("PING", "PONG"),
@@ -171,8 +270,14 @@ def command_cases() -> dict:
         ("RATE 2000", "OK RATE 2000"),
     ]
     return {
-        "device": {"firmware_version": "1.0.0", "channel_names": DEFAULT_MAP, "adc_bits": 12,
-                   "oversample": 8, "rate_hz": 100, "max_rate_hz": 2000},
+        "device": {
+            "firmware_version": "1.0.0",
+            "channel_names": DEFAULT_MAP,
+            "adc_bits": 12,
+            "oversample": 8,
+            "rate_hz": 100,
+            "max_rate_hz": 2000,
+        },
         "note": "applied in order to one device; reply null = no reply; replies end in CR LF",
         "steps": [{"line": line, "reply": reply} for line, reply in steps],
     }
@@ -181,7 +286,7 @@ def command_cases() -> dict:
 def build() -> str:
     doc = {
         "description": "Augmented Dexmo serial protocol test vectors (firmware/PROTOCOL.md). "
-                       "Generated by make_vectors.py; expectations written by hand there.",
+        "Generated by make_vectors.py; expectations written by hand there.",
         "protocol_version": VERSION,
         "crc": {"algorithm": "CRC-16/CCITT-FALSE", "ascii": "123456789", "check": 0x29B1},
         "decoder_cases": frame_cases() + text_cases(),

@@ -1,0 +1,167 @@
+"""The common solver interface: ``solve(targets, q0=None) -> Solution``."""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+import math
+from collections.abc import Iterable, Mapping, Sequence
+
+import numpy as np
+
+from coupled_ik.errors import CoupledIKError
+from coupled_ik.models import naming
+from coupled_ik.models.hand import HandModel
+from coupled_ik.models.naming import DIGITS
+from coupled_ik.models.transforms import rotation_angle
+
+Targets = Mapping[str, np.ndarray]
+"""Fingertip targets ``{digit: T_palm_tip}`` (4x4, metres); any subset of the digits."""
+
+
+@dataclasses.dataclass
+class Solution:
+    """The result of one IK solve.
+
+    Attributes:
+        q_array: joint angles (rad) in ``joint_names`` order.
+        joint_names: the hand's joint names.
+        converged: the iteration reached a stationary point and every targeted fingertip is
+            within the solver's reach tolerance.
+        iterations: QP or Newton steps taken.
+        tip_position_error: ``{digit: m}`` distance between reached and target fingertip.
+        tip_orientation_error: ``{digit: rad}`` geodesic angle between reached and target.
+        coupling_residual: ``{finger: rad}`` ``q_dip - r q_pip`` for coupled fingers.
+        at_limits: joints within 1e-6 rad of a limit.
+        solve_time: wall-clock seconds spent in :meth:`Solver.solve`.
+    """
+
+    q_array: np.ndarray
+    joint_names: tuple[str, ...]
+    converged: bool
+    iterations: int
+    tip_position_error: dict[str, float]
+    tip_orientation_error: dict[str, float]
+    coupling_residual: dict[str, float] = dataclasses.field(default_factory=dict)
+    at_limits: tuple[str, ...] = ()
+    solve_time: float = 0.0
+
+    @property
+    def q(self) -> dict[str, float]:
+        """Joint angles ``{joint name: rad}``."""
+        return {n: float(v) for n, v in zip(self.joint_names, self.q_array)}
+
+    @property
+    def max_tip_error(self) -> float:
+        """Largest fingertip position error (m), 0 with no targets."""
+        return max(self.tip_position_error.values(), default=0.0)
+
+
+class Solver(abc.ABC):
+    """Base class of the IK solvers: a hand model and one ``solve`` method.
+
+    Args:
+        hand: the hand model to solve on.
+        reach_tolerance_mm: fingertip error (mm) above which a solve is not ``converged``.
+    """
+
+    name = "solver"
+
+    def __init__(self, hand: HandModel, reach_tolerance_mm: float = 3.0):
+        if not isinstance(hand, HandModel):
+            raise CoupledIKError(
+                f"{type(self).__name__}: hand must be a HandModel, got {type(hand).__name__}"
+            )
+        if not reach_tolerance_mm > 0:
+            raise CoupledIKError(f"{type(self).__name__}: reach_tolerance_mm must be > 0")
+        self.hand = hand
+        self.reach_tolerance = reach_tolerance_mm * 1e-3
+        self._digit_index = {
+            d: np.array([hand.joint_names.index(j) for j in hand.digit_joints(d)]) for d in DIGITS
+        }
+
+    @abc.abstractmethod
+    def solve(
+        self, targets: Targets, q0: Mapping[str, float] | np.ndarray | None = None
+    ) -> Solution:
+        """Hand joint angles reaching the fingertip targets as well as the model allows.
+
+        Args:
+            targets: ``{digit: T_palm_tip}`` for any subset of the digits.
+            q0: initial guess (rad): a dict or an array in ``hand.joint_names`` order; None for a
+                cold start.
+        """
+
+    def solve_sequence(
+        self, frames: Iterable[Targets | None], q0: Mapping[str, float] | np.ndarray | None = None
+    ) -> list[Solution | None]:
+        """Solve a stream of frames, each warm-started from the previous solution.
+
+        A frame given as None (an invalid measurement) yields None and keeps the previous
+        solution as the next warm start.
+        """
+        out: list[Solution | None] = []
+        prev = None if q0 is None else self.hand.vector(q0)
+        for targets in frames:
+            if targets is None:
+                out.append(None)
+                continue
+            sol = self.solve(targets, prev)
+            prev = sol.q_array
+            out.append(sol)
+        return out
+
+    # -- helpers for subclasses ------------------------------------------------------------
+    def _check_targets(self, targets: Targets) -> dict[str, np.ndarray]:
+        if not isinstance(targets, Mapping):
+            raise CoupledIKError("targets must be a mapping {digit: T_palm_tip}")
+        naming.check_digits(targets, "digit in targets")
+        out = {}
+        for d, T in targets.items():
+            T = np.asarray(T, dtype=float)
+            if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+                raise CoupledIKError(f"target for {d!r} must be a finite 4x4 transform")
+            out[d] = T
+        return out
+
+    def _quality(
+        self, qvec: np.ndarray, targets: Mapping[str, np.ndarray]
+    ) -> tuple[dict[str, float], dict[str, float], tuple[str, ...]]:
+        reached = self.hand.fingertip_frames(qvec)
+        pos = {d: float(np.linalg.norm(reached[d][:3, 3] - T[:3, 3])) for d, T in targets.items()}
+        rot = {d: rotation_angle(reached[d][:3, :3], T[:3, :3]) for d, T in targets.items()}
+        lim = tuple(
+            n
+            for n, v, lo, hi in zip(self.hand.joint_names, qvec, self.hand.lower, self.hand.upper)
+            if v <= lo + 1e-6 or v >= hi - 1e-6
+        )
+        return pos, rot, lim
+
+
+def deg(x: float) -> float:
+    return x * math.pi / 180.0
+
+
+def seed_configuration(hand: HandModel, flex_deg: float = 25.0) -> np.ndarray:
+    """A cold-start seed: flexion joints bent a little, abduction at 0, within limits.
+
+    Starting exactly at q = 0 on a straight finger stalls the Newton steps (the fingertip
+    Jacobian loses rank): a small flexion avoids it.
+    """
+    q = np.zeros(len(hand.joint_names))
+    for i, n in enumerate(hand.joint_names):
+        if not n.endswith("_abduction_joint"):
+            q[i] = deg(flex_deg) if not n.startswith("thumb") else deg(10.0)
+    return hand.clip(q)
+
+
+def as_sequence(x: float | Mapping[str, float], keys: Sequence[str], what: str) -> dict:
+    """A per-key value from one number or a mapping (unknown keys rejected)."""
+    if isinstance(x, Mapping):
+        for k in x:
+            if k not in keys:
+                from coupled_ik.errors import UnknownNameError
+
+                raise UnknownNameError(what, k, keys)
+        return {k: float(x[k]) for k in keys if k in x}
+    return {k: float(x) for k in keys}

@@ -1,0 +1,310 @@
+"""The coupled estimator: a PlaCo task-space QP with hard joint limits and a soft PIP-DIP coupling.
+
+Per frame it minimizes (iterated Gauss-Newton QP steps, PlaCo ``KinematicsSolver``)::
+
+    sum_f |p_f(q) - p_f*|^2 / sigma_pos^2                       fingertip positions
+  + sum_f sum_axis (log(R_f*^T R_f(q))_axis)^2 / sigma_axis^2    orientations, per local axis
+  + sum_f (q_dip - r_f q_pip)^2 / sigma_coupling^2              PIP-DIP coupling (GearTask)
+  + |q - q_prev|^2 / sigma_motion^2                             temporal prior (JointsTask)
+  + eps |q - q_rest|^2                                           regularization
+  subject to q_min <= q <= q_max                                 hard joint limits
+
+The orientation about the fingertip's flexion axis is trusted most, yaw less (the glove's split
+joint sits proximal of the MCP and cannot follow the finger's yaw) and roll about the finger's
+long axis least. Weights are inverse variances: every knob has a unit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Mapping
+
+import numpy as np
+import placo
+
+from coupled_ik.errors import CoupledIKError, SolverError
+from coupled_ik.ik.analytic import AnalyticFingerSolver
+from coupled_ik.ik.base import Solution, Solver, Targets, as_sequence, seed_configuration
+from coupled_ik.models import naming
+from coupled_ik.models.hand import HandModel
+from coupled_ik.models.naming import DIGITS, LONG_FINGERS
+
+_DEG = math.pi / 180.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Coupling:
+    """Soft linear PIP-DIP coupling ``q_dip ~ ratio * q_pip`` of the long fingers.
+
+    Attributes:
+        ratio: one ratio for all long fingers, or ``{finger: ratio}`` (others default 2/3).
+        sigma_deg: standard deviation (deg) of ``q_dip - ratio * q_pip``; smaller is stiffer.
+            0 < sigma; ``math.inf`` is the same as no coupling.
+    """
+
+    ratio: float | Mapping[str, float] = 2.0 / 3.0
+    sigma_deg: float = 20.0
+
+    def __post_init__(self):
+        if not self.sigma_deg > 0:
+            raise CoupledIKError(f"Coupling: sigma_deg must be > 0, got {self.sigma_deg}")
+        ratios = self.ratios()
+        for f, r in ratios.items():
+            if not (math.isfinite(r) and 0.0 <= r <= 2.0):
+                raise CoupledIKError(f"Coupling: ratio for {f} must be in [0, 2], got {r}")
+
+    def ratios(self) -> dict[str, float]:
+        base = {f: 2.0 / 3.0 for f in LONG_FINGERS}
+        base.update(as_sequence(self.ratio, LONG_FINGERS, "finger in Coupling.ratio"))
+        return base
+
+    @property
+    def weight(self) -> float:
+        """Inverse variance (1/rad^2) of the coupling residual."""
+        return 0.0 if math.isinf(self.sigma_deg) else 1.0 / (self.sigma_deg * _DEG) ** 2
+
+
+class CoupledSolver(Solver):
+    """Fingertip-frame IK on a hand model with PlaCo: hard limits, soft PIP-DIP coupling.
+
+    Args:
+        hand: the hand model.
+        coupling: the PIP-DIP coupling, or None to turn it off.
+        sigma_position_mm: fingertip position uncertainty (mm).
+        sigma_orientation_deg: uncertainty (deg) of the rotation about the fingertip's flexion
+            axis (its pitch), the best-measured part of the orientation.
+        sigma_yaw_deg: uncertainty (deg) about the remaining axis across the finger (yaw).
+        sigma_roll_deg: uncertainty (deg) about the finger's own long axis; ``math.inf``
+            ignores it.
+        sigma_motion_deg: temporal prior (deg per frame) towards ``q0`` on warm starts; None
+            turns it off.
+        regularization: weight of ``|q - q_rest|^2`` (1/rad^2), resolves what data leave free.
+        max_iterations: QP steps at most per solve (cold starts get twice as many).
+        tolerance: stop when the largest joint step is below this (rad).
+        reach_tolerance_mm: fingertip error (mm) above which the result is not ``converged``.
+    """
+
+    name = "coupled"
+
+    def __init__(
+        self,
+        hand: HandModel,
+        coupling: Coupling | None = Coupling(),
+        *,
+        sigma_position_mm: float = 1.0,
+        sigma_orientation_deg: float = 3.0,
+        sigma_yaw_deg: float = 30.0,
+        sigma_roll_deg: float = 60.0,
+        sigma_motion_deg: float | None = None,
+        regularization: float = 1e-6,
+        max_iterations: int = 30,
+        tolerance: float = 1e-7,
+        reach_tolerance_mm: float = 3.0,
+    ):
+        super().__init__(hand, reach_tolerance_mm)
+        for arg, v in (
+            ("sigma_position_mm", sigma_position_mm),
+            ("sigma_orientation_deg", sigma_orientation_deg),
+            ("sigma_yaw_deg", sigma_yaw_deg),
+            ("sigma_roll_deg", sigma_roll_deg),
+        ):
+            if not v > 0:
+                raise CoupledIKError(f"CoupledSolver: {arg} must be > 0, got {v}")
+        if sigma_motion_deg is not None and not sigma_motion_deg > 0:
+            raise CoupledIKError("CoupledSolver: sigma_motion_deg must be > 0 or None")
+        if coupling is not None and not isinstance(coupling, Coupling):
+            raise CoupledIKError("CoupledSolver: coupling must be a Coupling or None")
+        if max_iterations < 1 or not tolerance > 0 or regularization < 0:
+            raise CoupledIKError(
+                "CoupledSolver: max_iterations >= 1, tolerance > 0 and "
+                "regularization >= 0 are required"
+            )
+        self.coupling = coupling
+        self.max_iterations = int(max_iterations)
+        self.tolerance = float(tolerance)
+        # Inverse variances with metres and radians.
+        self.w_position = 1.0 / (sigma_position_mm * 1e-3) ** 2
+        self.w_axis = (
+            1.0 / (sigma_orientation_deg * _DEG) ** 2,
+            1.0 / (sigma_yaw_deg * _DEG) ** 2,
+            0.0 if math.isinf(sigma_roll_deg) else 1.0 / (sigma_roll_deg * _DEG) ** 2,
+        )
+        self.w_motion = None if sigma_motion_deg is None else 1.0 / (sigma_motion_deg * _DEG) ** 2
+        self.w_rest = float(regularization)
+        self._build()
+
+    # -- problem construction --------------------------------------------------------------
+    def _build(self) -> None:
+        hand = self.hand
+        try:
+            self.robot = placo.RobotWrapper("", placo.Flags.ignore_collisions, hand.urdf)
+            self.ik = placo.KinematicsSolver(self.robot)
+        except Exception as exc:
+            raise SolverError(f"PlaCo could not load the hand model: {exc}") from exc
+        robot, ik = self.robot, self.ik
+        ik.mask_fbase(True)
+        ik.enable_joint_limits(True)
+        digit_joints = set(hand.joint_names)
+        for name in robot.joint_names():
+            if name not in digit_joints:
+                ik.mask_dof(name)  # arm joints and the like stay at zero
+        # PlaCo treats a joint with both limits 0 as unlimited: set ours explicitly.
+        for name, lo, hi in zip(hand.joint_names, hand.lower, hand.upper):
+            robot.set_joint_limits(name, lo, hi)
+        self._q_offsets = np.array([robot.get_joint_offset(n) for n in hand.joint_names])
+        robot.update_kinematics()
+        self.T_world_palm = np.array(robot.get_T_world_frame(naming.PALM_FRAME))
+
+        self._pos_tasks: dict[str, placo.PositionTask] = {}
+        self._ori_tasks: dict[str, list[placo.OrientationTask]] = {}
+        for d in DIGITS:
+            frame = naming.hand_tip_frame(d)
+            pt = ik.add_position_task(frame, np.zeros(3))
+            pt.configure(f"{d}_position", "soft", 0.0)
+            self._pos_tasks[d] = pt
+            # Local axes of the fingertip frame: flexion axis, yaw axis, long axis (z).
+            flex, yaw = ("y", "x") if d == "thumb" else ("x", "y")
+            tasks = []
+            for axis, label in zip((flex, yaw, "z"), ("flexion", "yaw", "roll")):
+                ot = ik.add_orientation_task(frame, np.eye(3))
+                ot.mask.set_axises(axis, "local")
+                ot.configure(f"{d}_orientation_{label}", "soft", 0.0)
+                tasks.append(ot)
+            self._ori_tasks[d] = tasks
+
+        self._gear_tasks: dict[str, placo.GearTask] = {}
+        if self.coupling is not None:
+            for f, r in self.coupling.ratios().items():
+                g = ik.add_gear_task()
+                g.set_gear(naming.hand_joint(f, "distal"), naming.hand_joint(f, "middle"), r)
+                g.configure(f"{f}_coupling", "soft", self.coupling.weight)
+                self._gear_tasks[f] = g
+        self._motion = ik.add_joints_task()
+        self._motion.configure("motion_prior", "soft", 0.0)
+        self._rest = ik.add_joints_task()
+        self._rest.set_joints({n: 0.0 for n in hand.joint_names})
+        self._rest.configure("rest", "soft", self.w_rest)
+        self._active: tuple[frozenset[str], bool, bool] | None = None
+        self._seed = seed_configuration(hand)
+        self._analytic = AnalyticFingerSolver(hand) if hand.profile is not None else None
+
+    def _configure(self, digits: frozenset[str], with_orientation: bool, motion: bool) -> None:
+        key = (digits, with_orientation, motion)
+        if key == self._active:
+            return
+        for d in DIGITS:
+            on = d in digits
+            self._pos_tasks[d].configure(f"{d}_position", "soft", self.w_position if on else 0.0)
+            for t, w, label in zip(self._ori_tasks[d], self.w_axis, ("flexion", "yaw", "roll")):
+                t.configure(
+                    f"{d}_orientation_{label}", "soft", w if (on and with_orientation) else 0.0
+                )
+        self._motion.configure(
+            "motion_prior", "soft", self.w_motion if (motion and self.w_motion) else 0.0
+        )
+        self._active = key
+
+    def _set_q(self, qvec: np.ndarray) -> None:
+        q = self.robot.state.q
+        q[self._q_offsets] = qvec
+        self.robot.state.q = q
+        self.robot.update_kinematics()
+
+    def _get_q(self) -> np.ndarray:
+        return np.array(self.robot.state.q[self._q_offsets])
+
+    def _iterate(self, n: int) -> tuple[int, bool]:
+        for i in range(1, n + 1):
+            try:
+                dq = self.ik.solve(True)
+            except Exception as exc:  # placo.QPError and friends
+                raise SolverError(f"PlaCo QP step failed: {exc}") from exc
+            self.robot.update_kinematics()
+            if np.max(np.abs(dq)) < self.tolerance:
+                return i, True
+        return n, False
+
+    def _quality_from_robot(self, qvec, targets):
+        # The robot's kinematics are current after the last step: read the frames from it.
+        digits = list(targets)
+        T_pw = np.linalg.inv(self.T_world_palm)
+        reached = np.array(
+            [T_pw @ self.robot.get_T_world_frame(naming.hand_tip_frame(d)) for d in digits]
+        )
+        wanted = np.array([targets[d] for d in digits])
+        if not digits:
+            pos_err = rot_err = np.zeros(0)
+        else:
+            pos_err = np.linalg.norm(reached[:, :3, 3] - wanted[:, :3, 3], axis=1)
+            cos = (np.einsum("nij,nij->n", reached[:, :3, :3], wanted[:, :3, :3]) - 1.0) / 2.0
+            rot_err = np.arccos(np.clip(cos, -1.0, 1.0))
+        hand = self.hand
+        mask = (qvec <= hand.lower + 1e-6) | (qvec >= hand.upper - 1e-6)
+        lim = tuple(hand.joint_names[i] for i in np.flatnonzero(mask))
+        return (dict(zip(digits, pos_err.tolist())), dict(zip(digits, rot_err.tolist())), lim)
+
+    # -- solving ---------------------------------------------------------------------------
+    def solve(
+        self, targets: Targets, q0: Mapping[str, float] | np.ndarray | None = None
+    ) -> Solution:
+        t0 = time.perf_counter()
+        targets = self._check_targets(targets)
+        digits = frozenset(targets)
+        T_wp = self.T_world_palm
+        for d, T in targets.items():
+            T_world = T_wp @ T
+            self._pos_tasks[d].target_world = T_world[:3, 3]
+            R = T_world[:3, :3]
+            for t in self._ori_tasks[d]:
+                t.R_world_frame = R
+
+        iterations = 0
+        if q0 is None:
+            # Cold start. Starting at q = 0 stalls and the orientation error wraps past 180 deg
+            # of total flexion, so: the closed-form solution as the seed where the model has
+            # one, else a bent seed and a few position-only steps; then the whole problem.
+            seed = self._seed.copy()
+            if self._analytic is not None:
+                for d, T in targets.items():
+                    idx = self._digit_index[d]
+                    seed[idx] = self._analytic.solve_digit(d, T)[0][0]
+                self._set_q(seed)
+            else:
+                self._set_q(seed)
+                self._configure(digits, with_orientation=False, motion=False)
+                iterations, _ = self._iterate(8)
+            self._configure(digits, with_orientation=True, motion=False)
+            n, done = self._iterate(2 * self.max_iterations)
+        else:
+            qv = self.hand.clip(self.hand.vector(q0))
+            self._set_q(qv)
+            if self.w_motion:
+                self._motion.set_joints(self.hand.as_dict(qv))
+            self._configure(digits, with_orientation=True, motion=True)
+            n, done = self._iterate(self.max_iterations)
+        iterations += n
+
+        qvec = self._get_q()
+        pos, rot, lim = self._quality_from_robot(qvec, targets)
+        coupling = {}
+        if self.coupling is not None:
+            idx = self.hand.joint_names.index
+            for f, r in self.coupling.ratios().items():
+                coupling[f] = float(
+                    qvec[idx(naming.hand_joint(f, "distal"))]
+                    - r * qvec[idx(naming.hand_joint(f, "middle"))]
+                )
+        converged = done and max(pos.values(), default=0.0) <= self.reach_tolerance
+        return Solution(
+            q_array=qvec,
+            joint_names=self.hand.joint_names,
+            converged=bool(converged),
+            iterations=iterations,
+            tip_position_error=pos,
+            tip_orientation_error=rot,
+            coupling_residual=coupling,
+            at_limits=lim,
+            solve_time=time.perf_counter() - t0,
+        )

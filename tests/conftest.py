@@ -1,0 +1,33 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from coupled_ik.models.hand import HandModel
+
+
+@pytest.fixture(scope="session")
+def right_hand() -> HandModel:
+    return HandModel.default("right")
+
+
+@pytest.fixture(scope="session")
+def left_hand() -> HandModel:
+    return HandModel.default("left")
+
+
+def sample_unique_postures(hand: HandModel, n: int, seed: int = 0) -> np.ndarray:
+    """Random postures within the limits where the fingertip IK has one solution.
+
+    The planar two-link problem has two circle intersections; they merge when the middle
+    (PIP) joint is straight and both are inside the thumb's limits (its MCP may hyperextend),
+    so the middle joints are kept at 5 deg or more (the thumb's at 10 deg, twice its
+    hyperextension limit), and every joint 2 deg inside its limits.
+    """
+    rng = np.random.default_rng(seed)
+    lo = hand.lower + np.radians(2)
+    hi = hand.upper - np.radians(2)
+    for i, name in enumerate(hand.joint_names):
+        if name.endswith("_middle_joint"):
+            lo[i] = max(lo[i], np.radians(10 if name.startswith("thumb") else 5))
+    return rng.uniform(lo, hi, size=(n, len(hand.joint_names)))

@@ -1,0 +1,180 @@
+"""The solvers against real models: round trips, coupling, limits, unreachable targets."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import sample_unique_postures
+
+from coupled_ik import CoupledIKError, UnknownNameError
+from coupled_ik.ik import AnalyticFingerSolver, CoupledSolver, Coupling, DLSSolver
+from coupled_ik.models.hand import HandModel
+from coupled_ik.models.naming import DIGITS, hand_joint
+from coupled_ik.models.transforms import make_T
+
+TOL_DEG = 0.01
+
+
+def _max_err_deg(sol, q):
+    return float(np.degrees(np.max(np.abs(sol.q_array - q))))
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_coupled_round_trip_cold_and_warm(side):
+    hand = HandModel.default(side)
+    solver = CoupledSolver(hand, coupling=None)
+    rng = np.random.default_rng(1)
+    for q in sample_unique_postures(hand, 40, seed=2):
+        targets = hand.fingertip_frames(q)
+        cold = solver.solve(targets)
+        assert cold.converged
+        assert _max_err_deg(cold, q) < TOL_DEG
+        q0 = hand.clip(q + rng.normal(0.0, 0.05, q.shape))  # a frame-to-frame change
+        warm = solver.solve(targets, q0=q0)
+        assert warm.converged
+        assert _max_err_deg(warm, q) < TOL_DEG
+        assert max(warm.tip_position_error.values()) < 1e-6
+
+
+def test_analytic_matches_fk_and_coupled_solver(right_hand):
+    analytic = AnalyticFingerSolver(right_hand)
+    coupled = CoupledSolver(right_hand, coupling=None)
+    for q in sample_unique_postures(right_hand, 30, seed=3):
+        targets = right_hand.fingertip_frames(q)
+        a = analytic.solve(targets)
+        c = coupled.solve(targets)
+        assert a.converged
+        assert _max_err_deg(a, q) < 1e-6
+        assert np.degrees(np.max(np.abs(a.q_array - c.q_array))) < TOL_DEG
+
+
+def test_analytic_vectorized_batch(right_hand):
+    analytic = AnalyticFingerSolver(right_hand)
+    qs = sample_unique_postures(right_hand, 50, seed=4)
+    T = np.array([right_hand.fingertip_frames(q)["index"] for q in qs])
+    q_index, ok = analytic.solve_digit("index", T)
+    assert ok.all()
+    np.testing.assert_allclose(q_index, qs[:, 4:8], atol=1e-9)
+
+
+def test_any_subset_of_digits(right_hand):
+    solver = CoupledSolver(right_hand, coupling=None)
+    q = sample_unique_postures(right_hand, 1, seed=5)[0]
+    T = right_hand.fingertip_frames(q)
+    sol = solver.solve({"index": T["index"], "thumb": T["thumb"]})
+    assert set(sol.tip_position_error) == {"index", "thumb"}
+    idx = [right_hand.joint_names.index(j) for j in right_hand.digit_joints("index")]
+    np.testing.assert_allclose(sol.q_array[idx], q[idx], atol=np.radians(TOL_DEG))
+
+
+def _index_targets(hand, mcp, pip, dip):
+    q = {
+        hand_joint("index", "proximal"): math.radians(mcp),
+        hand_joint("index", "middle"): math.radians(pip),
+        hand_joint("index", "distal"): math.radians(dip),
+    }
+    return hand.fingertip_frames(q)["index"]
+
+
+def test_coupling_pulls_dip_towards_ratio_when_orientation_is_uninformative(right_hand):
+    # A noisy orientation (sigma 90 deg) leaves the finger's posture to the position and the
+    # prior: the coupling then decides how the flexion is shared between PIP and DIP.
+    T = _index_targets(right_hand, 30, 60, 10)
+    kw = dict(sigma_orientation_deg=90.0, sigma_yaw_deg=90.0, sigma_roll_deg=90.0)
+    coupled = CoupledSolver(right_hand, Coupling(ratio=2 / 3, sigma_deg=2.0), **kw)
+    sol = coupled.solve({"index": T})
+    q = sol.q
+    pip, dip = q["index_middle_joint"], q["index_distal_joint"]
+    assert abs(dip - 2 / 3 * pip) < math.radians(3)
+    assert sol.tip_position_error["index"] < 1e-3
+    assert abs(sol.coupling_residual["index"]) < math.radians(3)
+
+
+def test_measured_pose_wins_for_isolated_dip_bend(right_hand):
+    # The paper's DIP condition: DIP at 45 deg, PIP and MCP straight. With the default
+    # weights an informative measurement overrules the prior.
+    T = _index_targets(right_hand, 0, 0, 45)
+    sol = CoupledSolver(right_hand).solve({"index": T})
+    q = sol.q
+    assert abs(math.degrees(q["index_distal_joint"]) - 45) < 6
+    assert abs(math.degrees(q["index_middle_joint"])) < 6
+    assert abs(math.degrees(q["index_proximal_joint"])) < 6
+
+
+def test_zero_coupling_weight_is_no_coupling(right_hand):
+    T = right_hand.fingertip_frames(sample_unique_postures(right_hand, 1, seed=6)[0])
+    noisy = {d: make_T(T[d][:3, :3], T[d][:3, 3] + 0.002) for d in T}
+    a = CoupledSolver(right_hand, coupling=None).solve(noisy)
+    b = CoupledSolver(right_hand, coupling=Coupling(sigma_deg=math.inf)).solve(noisy)
+    np.testing.assert_allclose(a.q_array, b.q_array, atol=1e-9)
+
+
+def test_joint_limits_hold_and_unreachable_is_flagged(right_hand):
+    solver = CoupledSolver(right_hand)
+    T = right_hand.fingertip_frames(None)
+    far = {d: make_T(T[d][:3, :3], T[d][:3, 3] + np.array([0.0, 0.0, 0.05])) for d in T}
+    sol = solver.solve(far)
+    assert not sol.converged
+    assert min(sol.tip_position_error.values()) > 0.03
+    assert np.all(sol.q_array >= right_hand.lower - 1e-9)
+    assert np.all(sol.q_array <= right_hand.upper + 1e-9)
+    # an unreachable curl behind the palm: still a posture within the limits, flagged
+    behind = {"index": make_T(np.eye(3), [0.02, -0.08, 0.02])}
+    sol = solver.solve(behind)
+    assert not sol.converged
+    assert np.all(sol.q_array >= right_hand.lower - 1e-9)
+    assert np.all(sol.q_array <= right_hand.upper + 1e-9)
+
+
+def test_warm_start_tracks_a_sequence(right_hand):
+    solver = CoupledSolver(right_hand, coupling=None, sigma_motion_deg=30.0)
+    qs = np.linspace(np.radians([0, 10, 20, 10] * 5), np.radians([5, 20, 50, 30] * 5), 20)
+    qs = right_hand.clip(qs)
+    frames = [right_hand.fingertip_frames(q) for q in qs]
+    sols = solver.solve_sequence(frames[:5] + [None] + frames[6:])
+    assert sols[5] is None
+    for q, sol in zip(qs, sols):
+        if sol is not None:
+            assert sol.converged
+            assert _max_err_deg(sol, q) < 0.5  # the motion prior lags by a fraction of a step
+
+
+def test_dls_baseline_round_trip_and_clamping(right_hand):
+    solver = DLSSolver(right_hand)
+    q = sample_unique_postures(right_hand, 1, seed=7)[0]
+    T = right_hand.fingertip_frames(q)
+    sol = solver.solve(T, q0=right_hand.clip(q + 0.05))
+    assert sol.converged
+    assert _max_err_deg(sol, q) < TOL_DEG
+    far = {"index": make_T(T["index"][:3, :3], T["index"][:3, 3] + 0.04)}
+    sol = solver.solve(far)
+    assert not sol.converged
+    assert np.all(sol.q_array <= right_hand.upper + 1e-12)
+
+
+def test_bad_arguments_raise_project_errors(right_hand):
+    with pytest.raises(UnknownNameError, match="valid: thumb, index"):
+        CoupledSolver(right_hand).solve({"pinky": np.eye(4)})
+    with pytest.raises(CoupledIKError, match="4x4"):
+        CoupledSolver(right_hand).solve({"index": np.eye(3)})
+    with pytest.raises(CoupledIKError, match="sigma_position_mm"):
+        CoupledSolver(right_hand, sigma_position_mm=0)
+    with pytest.raises(CoupledIKError, match="ratio"):
+        Coupling(ratio=-1)
+    with pytest.raises(UnknownNameError):
+        Coupling(ratio={"thumb": 0.5}).ratios()
+    with pytest.raises(CoupledIKError, match="limits"):
+        DLSSolver(right_hand, limits="sometimes")
+
+
+def test_solution_fields(right_hand):
+    sol = CoupledSolver(right_hand).solve(right_hand.fingertip_frames(None))
+    assert set(sol.q) == set(right_hand.joint_names)
+    assert sol.q_array.shape == (20,)
+    assert set(sol.coupling_residual) == {"index", "middle", "ring", "little"}
+    assert sol.iterations >= 1 and sol.solve_time > 0
+    assert all(d in DIGITS for d in sol.tip_orientation_error)
+    # the straight hand sits on its lower flexion limits
+    assert "index_middle_joint" in sol.at_limits

@@ -1,0 +1,125 @@
+"""Options shared by the sub-commands: models, alignment, solver settings.
+
+Heavy imports (PlaCo, Pinocchio) happen inside the functions, so that building the parser and
+``--help`` stay fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from coupled_ik.errors import CoupledIKError
+
+SOLVERS = ("coupled", "dls", "analytic", "regression")
+
+
+def add_model_arguments(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("models")
+    g.add_argument("--hand", type=Path, metavar="PROFILE|URDF",
+                   help="hand profile (.yaml, also HMCT's handcalib.yaml) or URDF "
+                        "(default: the published model)")
+    g.add_argument("--side", choices=("right", "left"), default="right",
+                   help="side of the default hand and glove (default: right)")
+    g.add_argument("--glove", type=Path, metavar="PROFILE|URDF",
+                   help="glove profile (.yaml) or URDF (default: the Augmented Dexmo)")
+    g.add_argument("--alignment", type=Path, metavar="FILE",
+                   help="glove-to-hand alignment T_palm_glove (.yaml from "
+                        "`coupled-ik calibrate alignment`; default: the nominal dexmo_ref)")
+
+
+def add_solver_arguments(p: argparse.ArgumentParser, default: str = "coupled") -> None:
+    g = p.add_argument_group("solver")
+    g.add_argument("--solver", choices=SOLVERS, default=default,
+                   help=f"IK solver (default: {default})")
+    g.add_argument("--coupling-ratio", type=float, nargs="+", metavar="R",
+                   help="PIP-DIP ratio DIP = R * PIP: one value, or four (index middle ring "
+                        "little); default 2/3")
+    g.add_argument("--coupling-sigma", type=float, metavar="DEG",
+                   help="softness of the coupling, degrees (default 20)")
+    g.add_argument("--no-coupling", action="store_true", help="turn the PIP-DIP coupling off")
+    g.add_argument("--sigma-position-mm", type=float, metavar="MM",
+                   help="fingertip position uncertainty, mm (default 1)")
+    g.add_argument("--sigma-orientation-deg", type=float, metavar="DEG",
+                   help="fingertip flexion-angle uncertainty, degrees (default 3)")
+    g.add_argument("--regression", type=Path, metavar="FILE",
+                   help="regression calibration (.yaml) for --solver regression")
+
+
+def load_hand(args: argparse.Namespace):
+    from coupled_ik.models.hand import HandModel
+
+    if args.hand is None:
+        return HandModel.default(args.side)
+    if args.hand.suffix.lower() == ".urdf":
+        return HandModel.from_urdf(args.hand)
+    return HandModel.from_profile(args.hand)
+
+
+def load_glove(args: argparse.Namespace, side: str):
+    from coupled_ik.models.glove import GloveModel
+
+    if args.glove is None:
+        return GloveModel.default(side=side)
+    if args.glove.suffix.lower() == ".urdf":
+        return GloveModel.from_urdf(args.glove)
+    return GloveModel.from_profile(args.glove)
+
+
+def load_alignment(args: argparse.Namespace, side: str):
+    from coupled_ik.models.glove import default_alignment
+
+    if args.alignment is None:
+        return default_alignment(side)
+    from coupled_ik.calibration.alignment import load_alignment as _load
+
+    return _load(args.alignment)
+
+
+def make_solver(args: argparse.Namespace, hand, name: str | None = None):
+    from coupled_ik.ik import AnalyticFingerSolver, CoupledSolver, Coupling, DLSSolver
+    from coupled_ik.models.naming import LONG_FINGERS
+
+    name = name or args.solver
+    if name == "coupled":
+        coupling = None
+        if not args.no_coupling:
+            kw = {}
+            if args.coupling_ratio:
+                r = args.coupling_ratio
+                if len(r) == 1:
+                    kw["ratio"] = r[0]
+                elif len(r) == 4:
+                    kw["ratio"] = dict(zip(LONG_FINGERS, r))
+                else:
+                    raise CoupledIKError("--coupling-ratio takes one value or four "
+                                         f"(index middle ring little), got {len(r)}")
+            if args.coupling_sigma is not None:
+                kw["sigma_deg"] = args.coupling_sigma
+            coupling = Coupling(**kw)
+        kw = {}
+        if args.sigma_position_mm is not None:
+            kw["sigma_position_mm"] = args.sigma_position_mm
+        if args.sigma_orientation_deg is not None:
+            kw["sigma_orientation_deg"] = args.sigma_orientation_deg
+        return CoupledSolver(hand, coupling, **kw)
+    if name == "dls":
+        return DLSSolver(hand)
+    if name == "analytic":
+        return AnalyticFingerSolver(hand)
+    if name == "regression":
+        from coupled_ik.ik.regression import RegressionSolver
+
+        if getattr(args, "regression", None) is None:
+            raise CoupledIKError("--solver regression needs --regression FILE (from "
+                                 "`coupled-ik calibrate regression`)")
+        return RegressionSolver.load(hand, args.regression)
+    raise CoupledIKError(f"unknown solver {name!r}; valid: {', '.join(SOLVERS)}")
+
+
+def load_sensors(path: Path | None):
+    if path is None:
+        return None
+    from coupled_ik.calibration.sensors import SensorCalibration
+
+    return SensorCalibration.from_yaml(path)

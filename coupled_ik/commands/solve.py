@@ -1,0 +1,67 @@
+"""``coupled-ik solve``: glove recordings in, hand joint angles and quality columns out."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from coupled_ik.commands import common
+from coupled_ik.errors import CoupledIKError
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("recordings", nargs="+", type=Path, metavar="REC",
+                   help="recordings (.csv or .parquet) with a time column and glove joint "
+                        "columns (rad) or raw sensor columns")
+    p.add_argument("-o", "--output", type=Path, metavar="OUT",
+                   help="output file for one recording, or a folder for several "
+                        "(default: REC_solved.csv next to each input)")
+    p.add_argument("--format", choices=("csv", "parquet"),
+                   help="output format when OUT is a folder or not given (default: csv)")
+    p.add_argument("--sensors", type=Path, metavar="FILE",
+                   help="sensor calibration (.yaml) for raw sensor columns")
+    p.add_argument("--on-invalid", choices=("flag", "fail"), default="flag",
+                   help="a bad frame is marked invalid and counted (flag, default) or stops "
+                        "the run with exit code 2 (fail)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    common.add_model_arguments(p)
+    common.add_solver_arguments(p)
+
+
+def output_paths(inputs: list[Path], output: Path | None, fmt: str | None) -> list[Path]:
+    """One output path per input: OUT itself for one input, else files in the folder OUT."""
+    ext = "." + (fmt or "csv")
+    if output is not None and len(inputs) == 1 and not output.is_dir():
+        return [output]
+    folder = output
+    if folder is not None:
+        if folder.exists() and not folder.is_dir():
+            raise CoupledIKError(f"{folder}: with several recordings, -o must be a folder")
+        folder.mkdir(parents=True, exist_ok=True)
+    paths = [(folder or rec.parent) / f"{rec.stem}_solved{ext}" for rec in inputs]
+    if len(set(paths)) != len(paths):
+        raise CoupledIKError("two recordings would write the same output; rename one")
+    return paths
+
+
+def run(args: argparse.Namespace) -> int:
+    from coupled_ik.pipeline import Pipeline
+    from coupled_ik.recordings import read_recording, write_table
+
+    outputs = output_paths(args.recordings, args.output, args.format)
+    hand = common.load_hand(args)
+    glove = common.load_glove(args, hand.side)
+    pipeline = Pipeline(hand, glove, common.make_solver(args, hand),
+                        common.load_alignment(args, hand.side), common.load_sensors(args.sensors))
+    progress = None if not args.no_progress else False
+    for rec_path, out_path in zip(args.recordings, outputs):
+        rec = read_recording(rec_path)
+        cols, summary = pipeline.solve_recording(
+            rec, progress=progress, on_invalid=args.on_invalid, label=rec_path.name
+        )
+        write_table(out_path, cols, inputs=[rec_path])
+        print(f"{rec_path} -> {out_path} ({pipeline.solver.name} solver)")
+        print("  " + summary.format().replace("\n", "\n  "))
+        sys.stdout.flush()
+    return 0

@@ -133,7 +133,7 @@ def test_warm_start_tracks_a_sequence(right_hand):
     qs = np.linspace(np.radians([0, 10, 20, 10] * 5), np.radians([5, 20, 50, 30] * 5), 20)
     qs = right_hand.clip(qs)
     frames = [right_hand.fingertip_frames(q) for q in qs]
-    sols = solver.solve_sequence(frames[:5] + [None] + frames[6:])
+    sols = list(solver.solve_sequence(frames[:5] + [None] + frames[6:]))
     assert sols[5] is None
     for q, sol in zip(qs, sols):
         if sol is not None:
@@ -157,7 +157,7 @@ def test_dls_baseline_round_trip_and_clamping(right_hand):
 def test_bad_arguments_raise_project_errors(right_hand):
     with pytest.raises(UnknownNameError, match="valid: thumb, index"):
         CoupledSolver(right_hand).solve({"pinky": np.eye(4)})
-    with pytest.raises(CoupledIKError, match="4x4"):
+    with pytest.raises(CoupledIKError, match="4x4 transform"):
         CoupledSolver(right_hand).solve({"index": np.eye(3)})
     with pytest.raises(CoupledIKError, match="sigma_position_mm"):
         CoupledSolver(right_hand, sigma_position_mm=0)

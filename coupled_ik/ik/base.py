@@ -5,7 +5,7 @@ from __future__ import annotations
 import abc
 import dataclasses
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -93,35 +93,52 @@ class Solver(abc.ABC):
         """
 
     def solve_sequence(
-        self, frames: Iterable[Targets | None], q0: Mapping[str, float] | np.ndarray | None = None
-    ) -> list[Solution | None]:
-        """Solve a stream of frames, each warm-started from the previous solution.
+        self,
+        frames: Iterable[Targets | None],
+        q0: Mapping[str, float] | np.ndarray | None = None,
+        predict: bool = True,
+    ) -> Iterator[Solution | None]:
+        """Solve a stream of frames, each warm-started from the previous solutions.
 
-        A frame given as None (an invalid measurement) yields None and keeps the previous
-        solution as the next warm start.
+        Args:
+            frames: fingertip targets per frame (any iterable, consumed lazily); None marks an
+                invalid frame, which yields None and keeps the last solution as warm start.
+            q0: warm start of the first frame, or None for a cold start.
+            predict: warm-start from a constant-velocity prediction ``2 q[k-1] - q[k-2]``
+                (clipped to the limits) instead of ``q[k-1]``: fewer steps on smooth motion.
+
+        Yields:
+            One :class:`Solution` (or None) per frame.
         """
-        out: list[Solution | None] = []
         prev = None if q0 is None else self.hand.vector(q0)
+        before = None
         for targets in frames:
             if targets is None:
-                out.append(None)
+                before = None  # no velocity across a gap
+                yield None
                 continue
-            sol = self.solve(targets, prev)
-            prev = sol.q_array
-            out.append(sol)
-        return out
+            guess = prev
+            if predict and prev is not None and before is not None:
+                guess = self.hand.clip(2.0 * prev - before)
+            sol = self.solve(targets, guess)
+            before, prev = prev, sol.q_array
+            yield sol
 
     # -- helpers for subclasses ------------------------------------------------------------
     def _check_targets(self, targets: Targets) -> dict[str, np.ndarray]:
         if not isinstance(targets, Mapping):
             raise CoupledIKError("targets must be a mapping {digit: T_palm_tip}")
-        naming.check_digits(targets, "digit in targets")
         out = {}
         for d, T in targets.items():
+            if d not in self._digit_index:
+                naming.check_digits([d], "digit in targets")
             T = np.asarray(T, dtype=float)
-            if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-                raise CoupledIKError(f"target for {d!r} must be a finite 4x4 transform")
+            if T.shape != (4, 4):
+                raise CoupledIKError(f"target for {d!r} must be a 4x4 transform")
             out[d] = T
+        if out and not np.isfinite(np.stack(list(out.values()))).all():
+            bad = [d for d, T in out.items() if not np.isfinite(T).all()]
+            raise CoupledIKError(f"targets for {', '.join(bad)} are not finite")
         return out
 
     def _quality(

@@ -100,7 +100,7 @@ class CoupledSolver(Solver):
         sigma_motion_deg: float | None = None,
         regularization: float = 1e-6,
         max_iterations: int = 30,
-        tolerance: float = 1e-7,
+        tolerance: float = 1e-5,
         reach_tolerance_mm: float = 3.0,
     ):
         super().__init__(hand, reach_tolerance_mm)
@@ -156,6 +156,9 @@ class CoupledSolver(Solver):
         self._q_offsets = np.array([robot.get_joint_offset(n) for n in hand.joint_names])
         robot.update_kinematics()
         self.T_world_palm = np.array(robot.get_T_world_frame(naming.PALM_FRAME))
+        identity = np.allclose(self.T_world_palm, np.eye(4), atol=1e-12)
+        self._T_palm_world = None if identity else np.linalg.inv(self.T_world_palm)
+        self._tip_frames = {d: naming.hand_tip_frame(d) for d in DIGITS}
 
         self._pos_tasks: dict[str, placo.PositionTask] = {}
         self._ori_tasks: dict[str, list[placo.OrientationTask]] = {}
@@ -175,17 +178,24 @@ class CoupledSolver(Solver):
             self._ori_tasks[d] = tasks
 
         self._gear_tasks: dict[str, placo.GearTask] = {}
+        index = hand.joint_names.index
+        self._pairs = [
+            (f, r, index(naming.hand_joint(f, "middle")), index(naming.hand_joint(f, "distal")))
+            for f, r in (self.coupling.ratios().items() if self.coupling else ())
+        ]
         if self.coupling is not None:
             for f, r in self.coupling.ratios().items():
                 g = ik.add_gear_task()
                 g.set_gear(naming.hand_joint(f, "distal"), naming.hand_joint(f, "middle"), r)
                 g.configure(f"{f}_coupling", "soft", self.coupling.weight)
                 self._gear_tasks[f] = g
-        self._motion = ik.add_joints_task()
-        self._motion.configure("motion_prior", "soft", 0.0)
-        self._rest = ik.add_joints_task()
-        self._rest.set_joints({n: 0.0 for n in hand.joint_names})
-        self._rest.configure("rest", "soft", self.w_rest)
+        # One joints task serves as the regularization towards rest (q = 0, weight eps) and,
+        # on warm starts with a motion prior, as the prior towards the previous frame.
+        self._prior = ik.add_joints_task()
+        self._prior_zero = {n: 0.0 for n in hand.joint_names}
+        self._prior.set_joints(self._prior_zero)
+        self._prior.configure("prior", "soft", self.w_rest)
+        self._prior_at_zero = True
         self._active: tuple[frozenset[str], bool, bool] | None = None
         self._seed = seed_configuration(hand)
         self._analytic = AnalyticFingerSolver(hand) if hand.profile is not None else None
@@ -201,9 +211,7 @@ class CoupledSolver(Solver):
                 t.configure(
                     f"{d}_orientation_{label}", "soft", w if (on and with_orientation) else 0.0
                 )
-        self._motion.configure(
-            "motion_prior", "soft", self.w_motion if (motion and self.w_motion) else 0.0
-        )
+        self._prior.configure("prior", "soft", self.w_motion if motion else self.w_rest)
         self._active = key
 
     def _set_q(self, qvec: np.ndarray) -> None:
@@ -229,10 +237,10 @@ class CoupledSolver(Solver):
     def _quality_from_robot(self, qvec, targets):
         # The robot's kinematics are current after the last step: read the frames from it.
         digits = list(targets)
-        T_pw = np.linalg.inv(self.T_world_palm)
-        reached = np.array(
-            [T_pw @ self.robot.get_T_world_frame(naming.hand_tip_frame(d)) for d in digits]
-        )
+        get = self.robot.get_T_world_frame
+        reached = np.array([get(self._tip_frames[d]) for d in digits])
+        if self._T_palm_world is not None:
+            reached = self._T_palm_world @ reached
         wanted = np.array([targets[d] for d in digits])
         if not digits:
             pos_err = rot_err = np.zeros(0)
@@ -252,9 +260,8 @@ class CoupledSolver(Solver):
         t0 = time.perf_counter()
         targets = self._check_targets(targets)
         digits = frozenset(targets)
-        T_wp = self.T_world_palm
         for d, T in targets.items():
-            T_world = T_wp @ T
+            T_world = T if self._T_palm_world is None else self.T_world_palm @ T
             self._pos_tasks[d].target_world = T_world[:3, 3]
             R = T_world[:3, :3]
             for t in self._ori_tasks[d]:
@@ -265,6 +272,9 @@ class CoupledSolver(Solver):
             # Cold start. Starting at q = 0 stalls and the orientation error wraps past 180 deg
             # of total flexion, so: the closed-form solution as the seed where the model has
             # one, else a bent seed and a few position-only steps; then the whole problem.
+            if not self._prior_at_zero:
+                self._prior.set_joints(self._prior_zero)
+                self._prior_at_zero = True
             seed = self._seed.copy()
             if self._analytic is not None:
                 for d, T in targets.items():
@@ -280,22 +290,20 @@ class CoupledSolver(Solver):
         else:
             qv = self.hand.clip(self.hand.vector(q0))
             self._set_q(qv)
-            if self.w_motion:
-                self._motion.set_joints(self.hand.as_dict(qv))
-            self._configure(digits, with_orientation=True, motion=True)
+            motion = self.w_motion is not None
+            if motion:
+                self._prior.set_joints(dict(zip(self.hand.joint_names, qv.tolist())))
+                self._prior_at_zero = False
+            elif not self._prior_at_zero:
+                self._prior.set_joints(self._prior_zero)
+                self._prior_at_zero = True
+            self._configure(digits, with_orientation=True, motion=motion)
             n, done = self._iterate(self.max_iterations)
         iterations += n
 
         qvec = self._get_q()
         pos, rot, lim = self._quality_from_robot(qvec, targets)
-        coupling = {}
-        if self.coupling is not None:
-            idx = self.hand.joint_names.index
-            for f, r in self.coupling.ratios().items():
-                coupling[f] = float(
-                    qvec[idx(naming.hand_joint(f, "distal"))]
-                    - r * qvec[idx(naming.hand_joint(f, "middle"))]
-                )
+        coupling = {f: float(qvec[i_dip] - r * qvec[i_pip]) for f, r, i_pip, i_dip in self._pairs}
         converged = done and max(pos.values(), default=0.0) <= self.reach_tolerance
         return Solution(
             q_array=qvec,

@@ -53,8 +53,12 @@ class RegressionCalibration:
     q_fist: dict[str, float]
 
     @classmethod
-    def fit(cls, flat: Mapping[str, np.ndarray], fist: Mapping[str, np.ndarray],
-            q_fist: Mapping[str, float]) -> RegressionCalibration:
+    def fit(
+        cls,
+        flat: Mapping[str, np.ndarray],
+        fist: Mapping[str, np.ndarray],
+        q_fist: Mapping[str, float],
+    ) -> RegressionCalibration:
         """From glove readings (``{glove joint: samples}``, rad) of the two poses."""
         bf, bk, sf = {}, {}, {}
         for d in DIGITS:
@@ -96,8 +100,12 @@ class RegressionCalibration:
         r = Reader(data, str(path))
         r.only(("kind", "units", "bend_flat", "bend_fist", "split_flat", "q_fist"))
         out = {}
-        for key, valid in (("bend_flat", DIGITS), ("bend_fist", DIGITS),
-                           ("split_flat", DIGITS), ("q_fist", naming.HAND_JOINT_NAMES)):
+        for key, valid in (
+            ("bend_flat", DIGITS),
+            ("bend_fist", DIGITS),
+            ("split_flat", DIGITS),
+            ("q_fist", naming.HAND_JOINT_NAMES),
+        ):
             sub = r.sub(key)
             sub.only(valid)
             out[key] = {k: sub.number(k, -2 * math.pi, 2 * math.pi) for k in sub.data}
@@ -117,8 +125,9 @@ class RegressionSolver(Solver):
     name = "regression"
     uses_readings = True
 
-    def __init__(self, hand: HandModel, calibration: RegressionCalibration,
-                 reach_tolerance_mm: float = 3.0):
+    def __init__(
+        self, hand: HandModel, calibration: RegressionCalibration, reach_tolerance_mm: float = 3.0
+    ):
         super().__init__(hand, reach_tolerance_mm)
         self.calibration = calibration
         for k in calibration.q_fist:
@@ -135,8 +144,9 @@ class RegressionSolver(Solver):
             "(the pipeline does)"
         )
 
-    def solve_readings(self, readings: Mapping[str, float], targets: Targets | None = None,
-                       q0=None) -> Solution:
+    def solve_readings(
+        self, readings: Mapping[str, float], targets: Targets | None = None, q0=None
+    ) -> Solution:
         """Hand joint angles from glove readings (rad); ``targets`` only for the quality."""
         t0 = time.perf_counter()
         c = self.calibration
@@ -157,5 +167,14 @@ class RegressionSolver(Solver):
         targets = self._check_targets(targets or {})
         pos, rot, lim = self._quality(q, targets)
         converged = max(pos.values(), default=0.0) <= self.reach_tolerance
-        return Solution(q, self.hand.joint_names, bool(converged), 1, pos, rot, {}, lim,
-                        time.perf_counter() - t0)
+        return Solution(
+            q,
+            self.hand.joint_names,
+            bool(converged),
+            1,
+            pos,
+            rot,
+            {},
+            lim,
+            time.perf_counter() - t0,
+        )

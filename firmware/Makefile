@@ -47,7 +47,7 @@ test: vectors-check $(BUILD)/test_protocol
 	$(BUILD)/test_protocol
 
 $(BUILD)/glove_emulator: emulator/glove_emulator.c $(SRC) $(HDR) | $(BUILD)
-	$(HOST_CC) $(HOST_CFLAGS) -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -std=c11 -Isrc \
+	$(HOST_CC) $(HOST_CFLAGS) -std=c11 -Isrc \
 	  -o $@ emulator/glove_emulator.c $(SRC) -lm
 
 emulator: $(BUILD)/glove_emulator

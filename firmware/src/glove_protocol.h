@@ -61,7 +61,7 @@ size_t glove_frame_encode(const glove_frame_t *frame, uint8_t *out, size_t out_s
 
 /* ---- streaming decoder (host side) ------------------------------------------------- */
 
-#define GLOVE_TEXT_MAX 128u /* longest reply line the decoder reports, without newline */
+#define GLOVE_TEXT_MAX 512u /* longest reply line the decoder reports, without newline */
 
 /** Decoder counters. Every byte fed ends up in exactly one of frame_bytes, text_bytes,
  *  skipped_bytes, or is still pending (glove_decoder_pending). */
@@ -107,7 +107,10 @@ uint64_t glove_decoder_bad_frames(const glove_decoder_t *d);
 /* ---- text commands (device side) --------------------------------------------------- */
 
 #define GLOVE_LINE_MAX 64u  /* longest command line accepted, without newline */
-#define GLOVE_REPLY_MAX 256u
+#define GLOVE_REPLY_MAX 512u /* a reply, CR LF and NUL included; <= GLOVE_TEXT_MAX + 3 */
+
+/* a reply always fits in one line of the host decoder */
+typedef char glove_reply_fits_decoder_t[(GLOVE_REPLY_MAX <= GLOVE_TEXT_MAX + 3u) ? 1 : -1];
 
 typedef enum {
     GLOVE_CMD_NONE = 0, /* empty line: no reply */

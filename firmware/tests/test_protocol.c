@@ -250,6 +250,27 @@ static void test_commands(void)
     CHECK(strstr(reply, "PI?NG") != NULL, "unprintable bytes masked in the reply: '%s'", reply);
 }
 
+/* Every reply, even INFO of a 32-channel device, reaches the host decoder as one line. */
+static void test_info_reply_decodes(void)
+{
+    static const char *const names[GLOVE_MAX_CHANNELS] = {
+        "little_t", "little_t", "little_t", "little_t", "little_t", "little_t", "little_t",
+        "little_t", "little_t", "little_t", "little_t", "little_t", "little_t", "little_t",
+        "little_t", "little_t", "little_t", "little_t", "little_t", "little_t", "little_t",
+        "little_t", "little_t", "little_t", "little_t", "little_t", "little_t", "little_t",
+        "little_t", "little_t", "little_t", "little_t"};
+    glove_device_t dev = {"1.0.0-emulator", names, GLOVE_MAX_CHANNELS, 12, 1024, 4000000000u,
+                          4000000000u};
+    char reply[GLOVE_REPLY_MAX];
+    size_t n = glove_device_handle_line(&dev, "INFO", 4, reply, sizeof(reply));
+    CHECK(n > 300 && strstr(reply, ",little_t\r\n") != NULL, "long INFO not truncated (%zu)", n);
+    static glove_decoder_t d;
+    decode_chunked(&d, (const uint8_t *)reply, n, 1);
+    CHECK(g_collect.n_lines == 1 && strncmp(g_collect.lines[0], reply, n - 2) == 0 &&
+              strlen(g_collect.lines[0]) == n - 2,
+          "INFO reply decoded as %zu lines", g_collect.n_lines);
+}
+
 static void test_line_reader(void)
 {
     glove_line_reader_t r;
@@ -423,6 +444,7 @@ int main(void)
     test_vectors();
     test_encode_errors();
     test_commands();
+    test_info_reply_decodes();
     test_line_reader();
     test_filter();
     test_fuzz_random_bytes();

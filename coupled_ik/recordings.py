@@ -385,7 +385,8 @@ def _assemble(
         i = int(bad[0]) + 1
         line, where = lines(i)
         raise RecordingError(
-            f"time{where} is {float(time[i])!r} s after {float(time[i - 1])!r} s on the previous frame: "
+            f"time{where} is {float(time[i])!r} s after {float(time[i - 1])!r} s on the previous "
+            "frame: "
             f"expected strictly increasing time ({len(bad)} such step(s))",
             path,
             line=line,

@@ -226,8 +226,9 @@ def test_no_header(tmp_path):
 
 
 def test_header_only(tmp_path):
-    expect_error(write_text(tmp_path / "r.csv", "time,index_bend_joint\n"), line=2,
-                 match="no data rows")  # fmt: skip
+    expect_error(
+        write_text(tmp_path / "r.csv", "time,index_bend_joint\n"), line=2, match="no data rows"
+    )
 
 
 def test_missing_time_column(tmp_path):

@@ -380,10 +380,14 @@ joints:
         ("[1333.0, 3951.0]", "[3951.0, 1333.0]", "joints.index_bend_joint.raw_range", "low <"),
         ("[0.0, 1.5708]", "[0.0, 90.0]", "joints.index_bend_joint.angle_range", "degrees"),
         ("    raw_range: [1333.0, 3951.0]\n", "", "joints.index_bend_joint.raw_range", "missing"),
-        ("    raw_range:", "    holds: -2\n    raw_range:", "joints.index_bend_joint.holds",
-         "non-negative"),
+        (
+            "    raw_range:",
+            "    holds: -2\n    raw_range:",
+            "joints.index_bend_joint.holds",
+            "non-negative",
+        ),
     ],
-)  # fmt: skip
+)
 def test_from_yaml_errors_name_file_and_key(tmp_path, old, new, key, match):
     assert old in GOOD
     path = tmp_path / "bad.yaml"

@@ -514,3 +514,30 @@ def test_tracker_validation():
     tracker = AlignmentTracker(X_TRUE)
     with pytest.raises(CalibrationError, match="2 hand fingertip frames but 1"):
         tracker.update(np.tile(np.eye(4), (2, 1, 1)), np.eye(4))
+
+
+@pytest.mark.parametrize("sigma_orientation", [SIGMA_O, None])
+def test_tracker_target_is_the_batch_least_squares_fit(sigma_orientation):
+    """Without forgetting, the tracker's closed-form target equals estimate_alignment's fit
+    (exactly for positions only; to the chordal-vs-geodesic difference with orientations)."""
+    rng = np.random.default_rng(9)
+    A = hand_tips(200, rng).reshape(40, 5, 4, 4)
+    B = glove_tips(X_TRUE, A, rng)
+    tracker = make_tracker(
+        np.eye(4),
+        time_constant_frames=1e12,
+        sigma_orientation_rad=sigma_orientation,
+        prior_sigma_rotation_rad=100.0,  # negligible prior
+    )
+    for k in range(40):
+        tracker.update(A[k], B[k])
+    batch = quiet(
+        estimate_alignment,
+        A.reshape(-1, 4, 4),
+        B.reshape(-1, 4, 4),
+        sigma_position_m=SIGMA_P,
+        sigma_orientation_rad=sigma_orientation,
+        robust=False,
+    )
+    assert translation_error_mm(tracker.target(), batch.T_palm_glove) < 1e-3
+    assert rotation_error_deg(tracker.target(), batch.T_palm_glove) < 1e-3

@@ -209,11 +209,15 @@ def test_directory_and_unknown_extension(tmp_path):
     expect_error(tmp_path / "r.txt", match=r"\.csv or \.parquet")
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root can read anything")
-def test_unreadable_file(tmp_path):
+def test_unreadable_file(tmp_path, monkeypatch):
     path = write_text(tmp_path / "r.csv", "time,index_bend_joint\n0,1\n")
-    path.chmod(0)
-    expect_error(path, match="permission")
+
+    def denied(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    # the module's own name 'open' shadows the builtin (chmod does not stop root)
+    monkeypatch.setattr(recordings, "open", denied, raising=False)
+    expect_error(path, match="permission denied")
 
 
 def test_empty_file(tmp_path):

@@ -142,16 +142,15 @@ class Pipeline:
         n = len(rec)
         ok = np.ones(n, dtype=bool)
         reasons: dict[str, int] = {}
-        angles: dict[str, np.ndarray] = {
-            name: rec[name] for name in rec.glove_joint_names
-        }
-        raw = {name[len(RAW_PREFIX):]: rec[name] for name in rec.raw_names}
+        angles: dict[str, np.ndarray] = {name: rec[name] for name in rec.glove_joint_names}
+        raw = {name[len(RAW_PREFIX) :]: rec[name] for name in rec.raw_names}
         if raw:
             if self.sensors is None:
                 if not angles:
                     raise RecordingError(
                         "the recording has raw sensor columns only: give a sensor "
-                        "calibration (--sensors FILE)", rec.path
+                        "calibration (--sensors FILE)",
+                        rec.path,
                     )
             else:
                 converted, in_range = self.sensors.apply(raw)
@@ -177,7 +176,11 @@ class Pipeline:
         return angles, ok, reasons
 
     def solve_recording(
-        self, rec: Recording, *, progress: bool | None = False, on_invalid: str = "flag",
+        self,
+        rec: Recording,
+        *,
+        progress: bool | None = False,
+        on_invalid: str = "flag",
         label: str | None = None,
     ) -> tuple[dict[str, np.ndarray], Summary]:
         """Solve every frame of a recording (each warm-started from the previous solution).
@@ -203,7 +206,8 @@ class Pipeline:
             raise RecordingError(
                 f"invalid frame at time {rec.time[first]:.6f} s "
                 f"({', '.join(reasons)}); use --on-invalid flag to mark and continue",
-                rec.path, line=first + 2,
+                rec.path,
+                line=first + 2,
             )
         names = list(angles)
         mat = np.column_stack([angles[n] for n in names])
@@ -220,9 +224,15 @@ class Pipeline:
         prev: np.ndarray | None = None
         index = {name: i for i, name in enumerate(names)}
         rows = range(n)
-        bar = tqdm(rows, total=n, desc=label or "solving", unit="frame",
-                   disable=None if progress is None else not progress, leave=False,
-                   mininterval=0.5)
+        bar = tqdm(
+            rows,
+            total=n,
+            desc=label or "solving",
+            unit="frame",
+            disable=None if progress is None else not progress,
+            leave=False,
+            mininterval=0.5,
+        )
         readings = dict.fromkeys(names, 0.0)
         uses_readings = getattr(self.solver, "uses_readings", False)
         for i in bar:
@@ -273,8 +283,9 @@ class Pipeline:
         return cols, summary
 
 
-def joint_errors(solved: Mapping[str, np.ndarray], truth: Mapping[str, np.ndarray] | None = None,
-                 digits=DIGITS) -> dict[str, dict[str, float]]:
+def joint_errors(
+    solved: Mapping[str, np.ndarray], truth: Mapping[str, np.ndarray] | None = None, digits=DIGITS
+) -> dict[str, dict[str, float]]:
     """Joint-angle errors against ground truth, by joint type (rad).
 
     Args:
@@ -291,8 +302,9 @@ def joint_errors(solved: Mapping[str, np.ndarray], truth: Mapping[str, np.ndarra
     valid = np.asarray(solved.get(VALID_COLUMN, np.ones(len(solved[TIME_COLUMN]))), bool)
     groups: dict[str, list[np.ndarray]] = {}
     finger_types = dict(zip(naming.HAND_JOINT_KINDS, ("MCP abduction", "MCP", "PIP", "DIP")))
-    thumb_types = dict(zip(naming.HAND_JOINT_KINDS,
-                           ("thumb CMC abduction", "thumb CMC", "thumb MCP", "thumb IP")))
+    thumb_types = dict(
+        zip(naming.HAND_JOINT_KINDS, ("thumb CMC abduction", "thumb CMC", "thumb MCP", "thumb IP"))
+    )
     for d in digits:
         for kind in naming.HAND_JOINT_KINDS:
             name = naming.hand_joint(d, kind)
@@ -307,6 +319,10 @@ def joint_errors(solved: Mapping[str, np.ndarray], truth: Mapping[str, np.ndarra
         e = np.concatenate(parts)
         if e.size == 0:
             continue
-        out[label] = {"mae": float(np.mean(np.abs(e))), "rmse": float(np.sqrt(np.mean(e**2))),
-                      "max": float(np.max(np.abs(e))), "n": int(e.size)}
+        out[label] = {
+            "mae": float(np.mean(np.abs(e))),
+            "rmse": float(np.sqrt(np.mean(e**2))),
+            "max": float(np.max(np.abs(e))),
+            "n": int(e.size),
+        }
     return out

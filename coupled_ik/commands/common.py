@@ -16,34 +16,72 @@ SOLVERS = ("coupled", "dls", "analytic", "regression")
 
 def add_model_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("models")
-    g.add_argument("--hand", type=Path, metavar="PROFILE|URDF",
-                   help="hand profile (.yaml, also HMCT's handcalib.yaml) or URDF "
-                        "(default: the published model)")
-    g.add_argument("--side", choices=("right", "left"), default="right",
-                   help="side of the default hand and glove (default: right)")
-    g.add_argument("--glove", type=Path, metavar="PROFILE|URDF",
-                   help="glove profile (.yaml) or URDF (default: the Augmented Dexmo)")
-    g.add_argument("--alignment", type=Path, metavar="FILE",
-                   help="glove-to-hand alignment T_palm_glove (.yaml from "
-                        "`coupled-ik calibrate alignment`; default: the nominal dexmo_ref)")
+    g.add_argument(
+        "--hand",
+        type=Path,
+        metavar="PROFILE|URDF",
+        help="hand profile (.yaml, also HMCT's handcalib.yaml) or URDF "
+        "(default: the published model)",
+    )
+    g.add_argument(
+        "--side",
+        choices=("right", "left"),
+        default="right",
+        help="side of the default hand and glove (default: right)",
+    )
+    g.add_argument(
+        "--glove",
+        type=Path,
+        metavar="PROFILE|URDF",
+        help="glove profile (.yaml) or URDF (default: the Augmented Dexmo)",
+    )
+    g.add_argument(
+        "--alignment",
+        type=Path,
+        metavar="FILE",
+        help="glove-to-hand alignment T_palm_glove (.yaml from "
+        "`coupled-ik calibrate alignment`; default: the nominal dexmo_ref)",
+    )
 
 
 def add_solver_arguments(p: argparse.ArgumentParser, default: str = "coupled") -> None:
     g = p.add_argument_group("solver")
-    g.add_argument("--solver", choices=SOLVERS, default=default,
-                   help=f"IK solver (default: {default})")
-    g.add_argument("--coupling-ratio", type=float, nargs="+", metavar="R",
-                   help="PIP-DIP ratio DIP = R * PIP: one value, or four (index middle ring "
-                        "little); default 2/3")
-    g.add_argument("--coupling-sigma", type=float, metavar="DEG",
-                   help="softness of the coupling, degrees (default 20)")
+    g.add_argument(
+        "--solver", choices=SOLVERS, default=default, help=f"IK solver (default: {default})"
+    )
+    g.add_argument(
+        "--coupling-ratio",
+        type=float,
+        nargs="+",
+        metavar="R",
+        help="PIP-DIP ratio DIP = R * PIP: one value, or four (index middle ring "
+        "little); default 2/3",
+    )
+    g.add_argument(
+        "--coupling-sigma",
+        type=float,
+        metavar="DEG",
+        help="softness of the coupling, degrees (default 20)",
+    )
     g.add_argument("--no-coupling", action="store_true", help="turn the PIP-DIP coupling off")
-    g.add_argument("--sigma-position-mm", type=float, metavar="MM",
-                   help="fingertip position uncertainty, mm (default 1)")
-    g.add_argument("--sigma-orientation-deg", type=float, metavar="DEG",
-                   help="fingertip flexion-angle uncertainty, degrees (default 3)")
-    g.add_argument("--regression", type=Path, metavar="FILE",
-                   help="regression calibration (.yaml) for --solver regression")
+    g.add_argument(
+        "--sigma-position-mm",
+        type=float,
+        metavar="MM",
+        help="fingertip position uncertainty, mm (default 1)",
+    )
+    g.add_argument(
+        "--sigma-orientation-deg",
+        type=float,
+        metavar="DEG",
+        help="fingertip flexion-angle uncertainty, degrees (default 3)",
+    )
+    g.add_argument(
+        "--regression",
+        type=Path,
+        metavar="FILE",
+        help="regression calibration (.yaml) for --solver regression",
+    )
 
 
 def load_hand(args: argparse.Namespace):
@@ -92,8 +130,10 @@ def make_solver(args: argparse.Namespace, hand, name: str | None = None):
                 elif len(r) == 4:
                     kw["ratio"] = dict(zip(LONG_FINGERS, r))
                 else:
-                    raise CoupledIKError("--coupling-ratio takes one value or four "
-                                         f"(index middle ring little), got {len(r)}")
+                    raise CoupledIKError(
+                        "--coupling-ratio takes one value or four "
+                        f"(index middle ring little), got {len(r)}"
+                    )
             if args.coupling_sigma is not None:
                 kw["sigma_deg"] = args.coupling_sigma
             coupling = Coupling(**kw)
@@ -111,8 +151,10 @@ def make_solver(args: argparse.Namespace, hand, name: str | None = None):
         from coupled_ik.ik.regression import RegressionSolver
 
         if getattr(args, "regression", None) is None:
-            raise CoupledIKError("--solver regression needs --regression FILE (from "
-                                 "`coupled-ik calibrate regression`)")
+            raise CoupledIKError(
+                "--solver regression needs --regression FILE (from "
+                "`coupled-ik calibrate regression`)"
+            )
         return RegressionSolver.load(hand, args.regression)
     raise CoupledIKError(f"unknown solver {name!r}; valid: {', '.join(SOLVERS)}")
 

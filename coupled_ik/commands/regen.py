@@ -9,8 +9,12 @@ from coupled_ik.models.robots import ROBOTS_DIR, regenerate
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--root", type=Path, default=ROBOTS_DIR,
-                   help="folder to write into (default: the repository's robots/)")
+    p.add_argument(
+        "--root",
+        type=Path,
+        default=ROBOTS_DIR,
+        help="folder to write into (default: the repository's robots/)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -11,19 +11,40 @@ from coupled_ik.errors import CoupledIKError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("recordings", nargs="+", type=Path, metavar="REC",
-                   help="recordings (.csv or .parquet) with a time column and glove joint "
-                        "columns (rad) or raw sensor columns")
-    p.add_argument("-o", "--output", type=Path, metavar="OUT",
-                   help="output file for one recording, or a folder for several "
-                        "(default: REC_solved.csv next to each input)")
-    p.add_argument("--format", choices=("csv", "parquet"),
-                   help="output format when OUT is a folder or not given (default: csv)")
-    p.add_argument("--sensors", type=Path, metavar="FILE",
-                   help="sensor calibration (.yaml) for raw sensor columns")
-    p.add_argument("--on-invalid", choices=("flag", "fail"), default="flag",
-                   help="a bad frame is marked invalid and counted (flag, default) or stops "
-                        "the run with exit code 2 (fail)")
+    p.add_argument(
+        "recordings",
+        nargs="+",
+        type=Path,
+        metavar="REC",
+        help="recordings (.csv or .parquet) with a time column and glove joint "
+        "columns (rad) or raw sensor columns",
+    )
+    p.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        metavar="OUT",
+        help="output file for one recording, or a folder for several "
+        "(default: REC_solved.csv next to each input)",
+    )
+    p.add_argument(
+        "--format",
+        choices=("csv", "parquet"),
+        help="output format when OUT is a folder or not given (default: csv)",
+    )
+    p.add_argument(
+        "--sensors",
+        type=Path,
+        metavar="FILE",
+        help="sensor calibration (.yaml) for raw sensor columns",
+    )
+    p.add_argument(
+        "--on-invalid",
+        choices=("flag", "fail"),
+        default="flag",
+        help="a bad frame is marked invalid and counted (flag, default) or stops "
+        "the run with exit code 2 (fail)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     common.add_model_arguments(p)
     common.add_solver_arguments(p)
@@ -52,8 +73,13 @@ def run(args: argparse.Namespace) -> int:
     outputs = output_paths(args.recordings, args.output, args.format)
     hand = common.load_hand(args)
     glove = common.load_glove(args, hand.side)
-    pipeline = Pipeline(hand, glove, common.make_solver(args, hand),
-                        common.load_alignment(args, hand.side), common.load_sensors(args.sensors))
+    pipeline = Pipeline(
+        hand,
+        glove,
+        common.make_solver(args, hand),
+        common.load_alignment(args, hand.side),
+        common.load_sensors(args.sensors),
+    )
     progress = None if not args.no_progress else False
     for rec_path, out_path in zip(args.recordings, outputs):
         rec = read_recording(rec_path)

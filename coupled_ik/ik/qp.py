@@ -1,0 +1,493 @@
+"""The QP cross-check backend: CoupledSolver's MAP problem on Pinocchio Jacobians and ProxQP.
+
+The same problem as :class:`coupled_ik.ik.coupled.CoupledSolver`, formulated here from the hand's
+Pinocchio model (:meth:`KinematicTree.frame_jacobians`) instead of PlaCo's tasks, and solved by
+iterated Gauss-Newton steps, each one box-constrained QP solved with
+``qpsolvers.solve_qp(..., solver="proxqp")``. Per step, at the current ``q`` (rad)::
+
+    minimize_dq   sum_i w_i (a_i^T dq - b_i)^2 + damping |dq|^2
+    subject to    q_min - q <= dq <= q_max - q
+
+with one row ``i`` per residual component:
+
+- fingertip position (per targeted digit, 3 rows, ``w = 1/sigma_pos^2``, 1/m^2):
+  ``a = J_lin`` (palm frame), ``b = p* - p(q)`` (m);
+- fingertip orientation (3 rows, one per local axis of the *target* fingertip frame):
+  ``a = R*^T J_ang``, ``b = log3(R(q)^T R*)`` (rad); local axes: long fingers flexion = x,
+  yaw = y, roll = z; thumb flexion = y, yaw = x, roll = z; ``w = 1/sigma_axis^2`` (1/rad^2);
+- PIP-DIP coupling (per long finger): ``a = e_dip - r e_pip``,
+  ``b = -(q_dip - r q_pip)``, ``w = 1/sigma_coupling^2``;
+- motion prior (warm starts, 20 rows): ``a = e_j``, ``b = q_prev,j - q_j``;
+- regularization (20 rows): ``a = e_j``, ``b = -q_j``, ``w = regularization``.
+
+This is PlaCo's own linearization (its ``PositionTask``, ``OrientationTask`` with a local axis
+mask, ``GearTask`` and ``JointsTask``): the angular rows use the frame's angular-velocity
+Jacobian rather than the exact derivative of ``log3``, so both backends share the same fixed
+point, and with a zero residual it is the exact MAP optimum. ``damping`` (PlaCo's
+``Problem.regularization``, 1e-8) only shortens steps; it vanishes at convergence.
+
+Iterate until the largest joint step is below ``tolerance`` (rad), or ``max_iterations``
+steps (twice as many on cold starts). Options beyond PlaCo: ``exact_log_jacobian`` (the
+true derivative of ``log3``, so the fixed point is a stationary point of the cost itself) and
+``line_search`` (halve steps that raise the cost). Cold starts are seeded like
+CoupledSolver's: the closed-form :class:`AnalyticFingerSolver` solution per targeted digit on
+profile-generated hands, otherwise a bent seed and a few position-only steps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Mapping
+
+import numpy as np
+import pinocchio as pin
+
+from coupled_ik.errors import CoupledIKError, SolverError
+from coupled_ik.ik.analytic import AnalyticFingerSolver
+from coupled_ik.ik.base import Solution, Solver, Targets, seed_configuration
+from coupled_ik.ik.coupled import Coupling
+from coupled_ik.models import naming
+from coupled_ik.models.hand import HandModel
+from coupled_ik.models.naming import DIGITS
+
+_DEG = math.pi / 180.0
+DEFAULT_COUPLING = Coupling()
+"""CoupledSolver's default coupling (ratio 2/3, sigma 20 deg)."""
+
+_LINE_SEARCH_HALVINGS = 6
+_LINE_SEARCH_SLACK = 1e-3
+_QP_RETRIES = 3
+
+PROXQP_INSTALL_HINT = (
+    "QPSolver needs the ProxQP backend of qpsolvers, from proxsuite: "
+    "install it with `pip install proxsuite` (it is a dependency of coupled_ik)"
+)
+
+
+def _proxqp_available() -> bool:
+    try:
+        import qpsolvers
+    except ImportError:
+        return False
+    return "proxqp" in qpsolvers.available_solvers
+
+
+@dataclasses.dataclass(frozen=True)
+class StepProblem:
+    """One Gauss-Newton step as a QP: ``min 1/2 dq^T P dq + c^T dq, lb <= dq <= ub``.
+
+    Attributes:
+        P: Hessian (20x20), ``A^T W A + damping I``.
+        c: linear term (20,), ``-A^T W b``.
+        lb, ub: step bounds (rad), the joint limits minus the current ``q``.
+        A: stacked residual Jacobian rows (m x 20), rows with zero weight left out.
+        b: the residuals (m,) each row wants ``A dq`` to cancel (m or rad).
+        w: row weights (m,), inverse variances (1/m^2 or 1/rad^2).
+        labels: a name per row (``"index_position"``, ``"thumb_orientation_yaw"``, ...).
+        cost: the MAP cost ``sum w b^2`` at the current ``q`` (dimensionless).
+    """
+
+    P: np.ndarray
+    c: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    w: np.ndarray
+    labels: tuple[str, ...]
+    cost: float
+
+    def cost_of(self, label_prefix: str) -> float:
+        """Part of :attr:`cost` from the rows whose label starts with ``label_prefix``."""
+        m = np.array([lbl.startswith(label_prefix) for lbl in self.labels], dtype=bool)
+        return float(np.sum(self.w[m] * self.b[m] ** 2)) if m.any() else 0.0
+
+
+class QPSolver(Solver):
+    """CoupledSolver's MAP problem, formulated on Pinocchio Jacobians and solved with ProxQP.
+
+    An independent cross-check of the PlaCo backend: same arguments, same answers (within the
+    iteration tolerance), same :class:`Solution` fields. Slower (one ``qpsolvers`` call per
+    Gauss-Newton step), not meant for streaming. :meth:`build` returns the QP of one step for
+    inspection, :meth:`cost` the MAP cost of a posture, :meth:`solve_with_history` the cost
+    before every step.
+
+    Like PlaCo's iteration (same linearization, full steps), it can end without converging:
+    on noisy targets near a straight finger at its flexion limit both backends may cycle
+    between two postures until ``max_iterations``; ``converged`` is then False.
+
+    Args:
+        hand: the hand model.
+        coupling: the PIP-DIP coupling, or None to turn it off.
+        sigma_position_mm: fingertip position uncertainty (mm).
+        sigma_orientation_deg: uncertainty (deg) of the rotation about the fingertip's flexion
+            axis.
+        sigma_yaw_deg: uncertainty (deg) about the yaw axis across the finger.
+        sigma_roll_deg: uncertainty (deg) about the finger's long axis; ``math.inf`` ignores it.
+        sigma_motion_deg: temporal prior (deg per frame) towards ``q0`` on warm starts; None
+            turns it off.
+        regularization: weight of ``|q - q_rest|^2`` (1/rad^2), ``q_rest = 0``.
+        max_iterations: Gauss-Newton steps at most per solve (cold starts get twice as many).
+        tolerance: stop when the largest joint step is below this (rad).
+        reach_tolerance_mm: fingertip error (mm) above which the result is not ``converged``.
+        damping: Levenberg damping of each step (1/rad^2), PlaCo's default 1e-8.
+        qp_eps_abs: ProxQP's absolute tolerance. The step QP mixes curvatures from about 1e-6
+            (regularization alone) to 1e4, so it must be tight for the weak directions
+            (unused digits, the coupling's null space) to be solved to well below
+            ``tolerance``.
+        qp_rho: ProxQP's proximal weight on the primal variable. Its default (1e-6) is as
+            large as the weakest curvature and stalls those directions; 1e-9 solves them in a
+            few ProxQP iterations.
+        line_search: halve a Gauss-Newton step that raises the MAP cost by more than 0.1 %
+            (up to 6 times). Off by default: full steps, like PlaCo, give the same iterates.
+        exact_log_jacobian: linearize the orientation rows with the exact derivative of
+            ``log3`` (``Jlog3``) instead of PlaCo's angular-velocity Jacobian: the fixed point
+            is then a stationary point of the MAP cost itself, not of PlaCo's linearization.
+            With ``line_search`` a research option to see how far PlaCo's answer is from a
+            true local optimum; not PlaCo's answers.
+
+    Raises:
+        SolverError: ProxQP (proxsuite) is not installed, or a QP step failed.
+    """
+
+    name = "qp"
+
+    def __init__(
+        self,
+        hand: HandModel,
+        coupling: Coupling | None = DEFAULT_COUPLING,
+        *,
+        sigma_position_mm: float = 1.0,
+        sigma_orientation_deg: float = 3.0,
+        sigma_yaw_deg: float = 30.0,
+        sigma_roll_deg: float = 60.0,
+        sigma_motion_deg: float | None = None,
+        regularization: float = 1e-6,
+        max_iterations: int = 30,
+        tolerance: float = 1e-7,
+        reach_tolerance_mm: float = 3.0,
+        damping: float = 1e-8,
+        qp_eps_abs: float = 1e-10,
+        qp_rho: float = 1e-9,
+        line_search: bool = False,
+        exact_log_jacobian: bool = False,
+    ):
+        super().__init__(hand, reach_tolerance_mm)
+        for arg, v in (
+            ("sigma_position_mm", sigma_position_mm),
+            ("sigma_orientation_deg", sigma_orientation_deg),
+            ("sigma_yaw_deg", sigma_yaw_deg),
+            ("sigma_roll_deg", sigma_roll_deg),
+        ):
+            if not v > 0:
+                raise CoupledIKError(f"QPSolver: {arg} must be > 0, got {v}")
+        if sigma_motion_deg is not None and not sigma_motion_deg > 0:
+            raise CoupledIKError("QPSolver: sigma_motion_deg must be > 0 or None")
+        if coupling is not None and not isinstance(coupling, Coupling):
+            raise CoupledIKError("QPSolver: coupling must be a Coupling or None")
+        if max_iterations < 1 or not tolerance > 0 or regularization < 0:
+            raise CoupledIKError(
+                "QPSolver: max_iterations >= 1, tolerance > 0 and regularization >= 0 are required"
+            )
+        if damping < 0 or not qp_eps_abs > 0 or not qp_rho > 0:
+            raise CoupledIKError(
+                "QPSolver: damping >= 0, qp_eps_abs > 0 and qp_rho > 0 are required"
+            )
+        if not _proxqp_available():
+            raise SolverError(PROXQP_INSTALL_HINT)
+        import qpsolvers
+
+        self._solve_qp = qpsolvers.solve_qp
+        self.coupling = coupling
+        self.max_iterations = int(max_iterations)
+        self.tolerance = float(tolerance)
+        self.damping = float(damping)
+        self.qp_eps_abs = float(qp_eps_abs)
+        self.qp_rho = float(qp_rho)
+        self.line_search = bool(line_search)
+        self.exact_log_jacobian = bool(exact_log_jacobian)
+        self.w_position = 1.0 / (sigma_position_mm * 1e-3) ** 2
+        w_flex = 1.0 / (sigma_orientation_deg * _DEG) ** 2
+        w_yaw = 1.0 / (sigma_yaw_deg * _DEG) ** 2
+        w_roll = 0.0 if math.isinf(sigma_roll_deg) else 1.0 / (sigma_roll_deg * _DEG) ** 2
+        # Weights of the local x, y, z rotation-error components per digit.
+        self._w_local = {
+            d: np.array([w_yaw, w_flex, w_roll] if d == "thumb" else [w_flex, w_yaw, w_roll])
+            for d in DIGITS
+        }
+        self._axis_labels = {
+            d: ("yaw", "flexion", "roll") if d == "thumb" else ("flexion", "yaw", "roll")
+            for d in DIGITS
+        }
+        self.w_motion = None if sigma_motion_deg is None else 1.0 / (sigma_motion_deg * _DEG) ** 2
+        self.w_rest = float(regularization)
+
+        n = len(hand.joint_names)
+        self._n = n
+        self._frame_index = {d: i for i, d in enumerate(DIGITS)}
+        index = hand.joint_names.index
+        self._coupling_rows: list[tuple[str, int, int, float]] = []
+        w_c = 0.0 if coupling is None else coupling.weight
+        if coupling is not None and w_c > 0:
+            for f, r in coupling.ratios().items():
+                i_dip = index(naming.hand_joint(f, "distal"))
+                i_pip = index(naming.hand_joint(f, "middle"))
+                self._coupling_rows.append((f, i_dip, i_pip, r))
+        self._w_coupling = w_c
+        self._eye = np.eye(n)
+        self._seed = seed_configuration(hand)
+        self._analytic = AnalyticFingerSolver(hand) if hand.profile is not None else None
+
+    # -- the QP of one step ----------------------------------------------------------------
+    def build(
+        self,
+        targets: Targets,
+        q: Mapping[str, float] | np.ndarray,
+        q_prior: Mapping[str, float] | np.ndarray | None = None,
+        *,
+        with_orientation: bool = True,
+    ) -> StepProblem:
+        """The QP of one Gauss-Newton step at ``q``, without solving it.
+
+        Args:
+            targets: ``{digit: T_palm_tip}`` for any subset of the digits.
+            q: the current joint angles (rad).
+            q_prior: the motion prior's target (rad, the previous frame); None or
+                ``sigma_motion_deg=None`` leaves the prior out.
+            with_orientation: False leaves the orientation rows out (the cold-start prelude on
+                hands without a closed-form seed).
+        """
+        targets = self._check_targets(targets)
+        qv = self.hand.vector(q).astype(float)
+        prior = None if q_prior is None else self.hand.vector(q_prior)
+        return self._build(targets, qv, prior, with_orientation)
+
+    def _residuals(
+        self,
+        targets: dict[str, np.ndarray],
+        q: np.ndarray,
+        prior: np.ndarray | None,
+        with_orientation: bool,
+        jacobians: bool,
+    ) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, list[str]]:
+        """Stacked rows ``(A, b, w, labels)`` at ``q``; ``A`` is None without ``jacobians``."""
+        n = self._n
+        rows_A: list[np.ndarray] = []
+        rows_b: list[np.ndarray] = []
+        rows_w: list[np.ndarray] = []
+        labels: list[str] = []
+        if targets:
+            if jacobians:
+                poses, jacs = self.hand.tree.frame_jacobians(q)
+            else:
+                poses, jacs = self.hand.tree.frame_poses(q), None
+            for d in DIGITS:
+                if d not in targets:
+                    continue
+                T_target = targets[d]
+                T = poses[self._frame_index[d]]
+                J = None if jacs is None else jacs[self._frame_index[d]]
+                if J is not None:
+                    rows_A.append(J[:3])
+                rows_b.append(T_target[:3, 3] - T[:3, 3])
+                rows_w.append(np.full(3, self.w_position))
+                labels += [f"{d}_position"] * 3
+                if with_orientation:
+                    R_target = T_target[:3, :3]
+                    w_local = self._w_local[d]
+                    keep = w_local > 0
+                    M = T[:3, :3].T @ R_target
+                    if J is not None:
+                        J_rot = R_target.T @ J[3:]
+                        if self.exact_log_jacobian:
+                            J_rot = pin.Jlog3(M) @ J_rot
+                        rows_A.append(J_rot[keep])
+                    rows_b.append(pin.log3(M)[keep])
+                    rows_w.append(w_local[keep])
+                    labels += [
+                        f"{d}_orientation_{lbl}" for lbl, k in zip(self._axis_labels[d], keep) if k
+                    ]
+        for f, i_dip, i_pip, r in self._coupling_rows:
+            if jacobians:
+                a = np.zeros((1, n))
+                a[0, i_dip], a[0, i_pip] = 1.0, -r
+                rows_A.append(a)
+            rows_b.append(np.array([-(q[i_dip] - r * q[i_pip])]))
+            rows_w.append(np.array([self._w_coupling]))
+            labels.append(f"{f}_coupling")
+        if prior is not None and self.w_motion:
+            if jacobians:
+                rows_A.append(self._eye)
+            rows_b.append(prior - q)
+            rows_w.append(np.full(n, self.w_motion))
+            labels += ["motion_prior"] * n
+        if self.w_rest > 0:
+            if jacobians:
+                rows_A.append(self._eye)
+            rows_b.append(-q)
+            rows_w.append(np.full(n, self.w_rest))
+            labels += ["rest"] * n
+        if not rows_b:
+            return (np.zeros((0, n)) if jacobians else None), np.zeros(0), np.zeros(0), labels
+        A = np.vstack(rows_A) if jacobians else None
+        return A, np.concatenate(rows_b), np.concatenate(rows_w), labels
+
+    def _build(
+        self,
+        targets: dict[str, np.ndarray],
+        q: np.ndarray,
+        prior: np.ndarray | None,
+        with_orientation: bool,
+    ) -> StepProblem:
+        A, b, w, labels = self._residuals(targets, q, prior, with_orientation, jacobians=True)
+        WA = A * w[:, None]
+        P = A.T @ WA + self.damping * self._eye
+        c = -(WA.T @ b)
+        return StepProblem(
+            P=P,
+            c=c,
+            lb=self.hand.lower - q,
+            ub=self.hand.upper - q,
+            A=A,
+            b=b,
+            w=w,
+            labels=tuple(labels),
+            cost=float(np.sum(w * b**2)),
+        )
+
+    def cost(
+        self,
+        targets: Targets,
+        q: Mapping[str, float] | np.ndarray,
+        q_prior: Mapping[str, float] | np.ndarray | None = None,
+    ) -> float:
+        """The MAP cost (dimensionless, ``sum w r^2``) of joint angles ``q`` (rad)."""
+        targets = self._check_targets(targets)
+        prior = None if q_prior is None else self.hand.vector(q_prior)
+        _, b, w, _ = self._residuals(targets, self.hand.vector(q), prior, True, jacobians=False)
+        return float(np.sum(w * b**2))
+
+    def _step(self, problem: StepProblem) -> np.ndarray:
+        # A start just outside a limit (float rounding) would make the box infeasible.
+        lb = np.minimum(problem.lb, 0.0)
+        ub = np.maximum(problem.ub, 0.0)
+        eps = self.qp_eps_abs
+        # The tight tolerance sits near the floating-point floor of the dual residual on some
+        # steps (ProxQP then stops at its iteration limit): retry those a little looser.
+        for _ in range(_QP_RETRIES):
+            try:
+                dq = self._solve_qp(
+                    problem.P,
+                    problem.c,
+                    lb=lb,
+                    ub=ub,
+                    solver="proxqp",
+                    eps_abs=eps,
+                    eps_rel=0.0,
+                    rho=self.qp_rho,
+                )
+            except Exception as exc:  # qpsolvers and proxsuite errors of every kind
+                raise SolverError(f"ProxQP step failed: {exc}") from exc
+            if dq is not None and np.all(np.isfinite(dq)):
+                return np.asarray(dq, dtype=float)
+            eps *= 10.0
+        raise SolverError(
+            f"ProxQP found no solution of the Gauss-Newton step QP (eps_abs up to {eps / 10:g})"
+        )
+
+    def _iterate(
+        self,
+        targets: dict[str, np.ndarray],
+        q: np.ndarray,
+        prior: np.ndarray | None,
+        with_orientation: bool,
+        n: int,
+        history: list[float] | None = None,
+    ) -> tuple[np.ndarray, int, bool]:
+        lower, upper = self.hand.lower, self.hand.upper
+        for i in range(1, n + 1):
+            problem = self._build(targets, q, prior, with_orientation)
+            if history is not None:
+                history.append(problem.cost)
+            dq = self._step(problem)
+            if np.max(np.abs(dq)) < self.tolerance:
+                return np.clip(q + dq, lower, upper), i, True
+            q_new = np.clip(q + dq, lower, upper)
+            if self.line_search:
+                # Plain Gauss-Newton can cycle between two postures on noisy targets: halve a
+                # step that clearly raises the cost. The slack matters: the linearization's
+                # fixed point (PlaCo's, kept for equal answers) is not exactly the cost's
+                # minimum, so near it a full step may raise the cost by a hair.
+                limit = problem.cost * (1.0 + _LINE_SEARCH_SLACK) + 1e-12
+                alpha = 1.0
+                for _ in range(_LINE_SEARCH_HALVINGS):
+                    _, b, w, _ = self._residuals(
+                        targets, q_new, prior, with_orientation, jacobians=False
+                    )
+                    if float(np.sum(w * b**2)) <= limit:
+                        break
+                    alpha *= 0.5
+                    q_new = np.clip(q + alpha * dq, lower, upper)
+            q = q_new
+        return q, n, False
+
+    # -- solving ---------------------------------------------------------------------------
+    def solve(
+        self, targets: Targets, q0: Mapping[str, float] | np.ndarray | None = None
+    ) -> Solution:
+        return self.solve_with_history(targets, q0)[0]
+
+    def solve_with_history(
+        self, targets: Targets, q0: Mapping[str, float] | np.ndarray | None = None
+    ) -> tuple[Solution, list[float]]:
+        """:meth:`solve`, and the MAP cost before every Gauss-Newton step of the main phase.
+
+        The cost is the one the step's QP linearizes (``StepProblem.cost``), dimensionless.
+        """
+        t0 = time.perf_counter()
+        targets = self._check_targets(targets)
+        history: list[float] = []
+        iterations = 0
+        if q0 is None:
+            # Cold start, as in CoupledSolver: closed-form seed where the model has one, else a
+            # bent seed and a few position-only steps; then the whole problem.
+            q = self._seed.copy()
+            if self._analytic is not None:
+                for d, T in targets.items():
+                    q[self._digit_index[d]] = self._analytic.solve_digit(d, T)[0][0]
+            else:
+                q, iterations, _ = self._iterate(targets, q, None, False, 8)
+            q, n, done = self._iterate(targets, q, None, True, 2 * self.max_iterations, history)
+        else:
+            q = self.hand.clip(self.hand.vector(q0).astype(float))
+            prior = q.copy() if self.w_motion else None
+            q, n, done = self._iterate(targets, q, prior, True, self.max_iterations, history)
+        iterations += n
+
+        pos, rot, lim = self._quality(q, targets)
+        coupling = {}
+        if self.coupling is not None:
+            index = self.hand.joint_names.index
+            for f, r in self.coupling.ratios().items():
+                coupling[f] = float(
+                    q[index(naming.hand_joint(f, "distal"))]
+                    - r * q[index(naming.hand_joint(f, "middle"))]
+                )
+        converged = done and max(pos.values(), default=0.0) <= self.reach_tolerance
+        sol = Solution(
+            q_array=q,
+            joint_names=self.hand.joint_names,
+            converged=bool(converged),
+            iterations=iterations,
+            tip_position_error=pos,
+            tip_orientation_error=rot,
+            coupling_residual=coupling,
+            at_limits=lim,
+            solve_time=time.perf_counter() - t0,
+        )
+        return sol, history
+
+
+__all__ = ["DEFAULT_COUPLING", "PROXQP_INSTALL_HINT", "QPSolver", "StepProblem"]

@@ -114,6 +114,20 @@ def test_stream_without_loss(emulator_exe, rate):
     assert 0 < rtt < 1.0
 
 
+def test_sample_time_is_the_measurement_time_on_the_host_clock(emulator_exe):
+    """With --absolute-time the emulator stamps frames with CLOCK_MONOTONIC, the clock of
+    time.monotonic(): the true measurement time, to check the clock mapping against."""
+    with Emulator(emulator_exe, "--rate", "0", "--absolute-time") as emu:
+        with SerialSource(emu.path, rate_hz=500) as src:
+            samples = collect(src, 500, limit_s=30.0)
+    assert len(samples) == 500
+    for s in samples:
+        assert s.time <= s.received_time
+        assert s.device_time <= s.received_time  # a frame is received after it was made
+    errors = sorted(abs(s.time - s.device_time) for s in samples[100:])
+    assert errors[len(errors) // 2] < 0.005  # median within 5 ms (measured: ~0.1 ms)
+
+
 def test_corrupt_frames_are_counted(emulator_exe):
     every = 10
     with Emulator(emulator_exe, "--rate", "0", "--waveform", "ramp", "--corrupt-every",

@@ -47,6 +47,10 @@ HAND_JOINTS = "hand_joints"
 MAX_DATAGRAM = 65507
 """Largest UDP payload over IPv4 [bytes]."""
 SEQUENCE_MODULUS = 1 << 32
+GLOVE_PORT = 9871
+"""Default UDP port a :class:`UdpSource` listens on for the bridge's glove joints."""
+HAND_PORT = 9870
+"""Default UDP port a :class:`UdpPublisher` sends hand joints to."""
 
 
 @dataclass(frozen=True)
@@ -233,7 +237,7 @@ class UdpSource(GloveSource):
 
     Args:
         host: address to listen on; the default accepts only this machine.
-        port: UDP port; 0 picks a free one (see :attr:`address` after :meth:`open`).
+        port: UDP port (default 9871); 0 picks a free one (see :attr:`address`).
         name: source name in samples.
         joints: accepted joint names; a datagram with another name is rejected as corrupt.
         stale_after: the source is :attr:`stale` when its last sample is older [s].
@@ -245,7 +249,7 @@ class UdpSource(GloveSource):
     def __init__(
         self,
         host: str = "127.0.0.1",
-        port: int = 0,
+        port: int = GLOVE_PORT,
         *,
         name: str = "vendor",
         joints: Iterable[str] | None = GLOVE_JOINT_NAMES,
@@ -376,7 +380,7 @@ class UdpPublisher:
 
     Args:
         host: destination address (a client, a broadcast or a multicast address).
-        port: destination UDP port.
+        port: destination UDP port (default 9870).
         source: the ``source`` field of every datagram.
         side: ``"right"`` or ``"left"``, sent as ``side``; None to omit.
         broadcast: allow a broadcast destination.
@@ -385,7 +389,7 @@ class UdpPublisher:
     def __init__(
         self,
         host: str = "127.0.0.1",
-        port: int = 9870,
+        port: int = HAND_PORT,
         *,
         source: str = "coupled_ik",
         side: str | None = None,

@@ -32,7 +32,9 @@
 #define EMU_FIRMWARE_VERSION "1.0.0-emulator"
 #define EMU_ADC_BITS 12u
 #define EMU_OVERSAMPLE 8u
-#define EMU_MAX_RATE_HZ 5000u
+#ifndef EMU_MAX_RATE_HZ
+#define EMU_MAX_RATE_HZ 5000u /* the board's limit is GLOVE_MAX_RATE in the sketch: 2000 */
+#endif
 #define OUTQ_CAP (64u * 1024u)
 #define NS_PER_S 1000000000ull
 
@@ -51,6 +53,7 @@ typedef struct {
     unsigned long long replug_after;
     double replug_delay_s;
     int silent;
+    int absolute_time;
     uint32_t seed;
 
     /* port */
@@ -325,7 +328,9 @@ static void produce_frame(emu_t *e, uint64_t now)
     glove_frame_t f;
     memset(&f, 0, sizeof(f));
     f.sequence = e->sequence++;
-    f.timestamp_us = (now - e->t0_ns) / 1000u;
+    /* like the board: microseconds since start; or the host's CLOCK_MONOTONIC, so a test on
+     * the same machine can measure the true latency of each frame */
+    f.timestamp_us = (e->absolute_time ? now : now - e->t0_ns) / 1000u;
     fill_values(e, &f, (double)(now - e->t0_ns) * 1e-9);
     e->produced++;
     const unsigned long long k = e->produced; /* 1-based: --drop-every 10 drops the 10th */
@@ -440,6 +445,7 @@ static void usage(FILE *out)
         "  --replug-delay S    S seconds (default 0.5); frames meanwhile are lost\n"
         "  --exit-after N      exit after N frames\n"
         "  --seed N            random seed for garbage and corruption (default 1)\n"
+        "  --absolute-time     timestamps are CLOCK_MONOTONIC [us], not time since start\n"
         "The first stdout line is the path to open. Statistics go to stderr on exit.\n",
         out);
 }
@@ -472,7 +478,7 @@ static void parse_args(emu_t *e, int argc, char **argv)
     enum {
         O_TTY = 256, O_LINK, O_RATE, O_CHANNELS, O_WAVEFORM, O_FREQ, O_AMPLITUDE, O_OFFSET,
         O_CSV, O_CORRUPT, O_DROP, O_GARBAGE, O_MUTE, O_SILENT, O_REPLUG, O_REPLUG_DELAY,
-        O_EXIT, O_SEED, O_HELP
+        O_EXIT, O_SEED, O_ABSOLUTE, O_HELP
     };
     static const struct option opts[] = {
         {"tty", required_argument, 0, O_TTY},
@@ -493,6 +499,7 @@ static void parse_args(emu_t *e, int argc, char **argv)
         {"replug-delay", required_argument, 0, O_REPLUG_DELAY},
         {"exit-after", required_argument, 0, O_EXIT},
         {"seed", required_argument, 0, O_SEED},
+        {"absolute-time", no_argument, 0, O_ABSOLUTE},
         {"help", no_argument, 0, O_HELP},
         {0, 0, 0, 0},
     };
@@ -542,6 +549,7 @@ static void parse_args(emu_t *e, int argc, char **argv)
         case O_REPLUG_DELAY: e->replug_delay_s = parse_real(optarg, "--replug-delay"); break;
         case O_EXIT: e->exit_after = parse_count(optarg, "--exit-after"); break;
         case O_SEED: e->seed = (uint32_t)parse_count(optarg, "--seed") | 1u; break;
+        case O_ABSOLUTE: e->absolute_time = 1; break;
         case O_HELP: usage(stdout); exit(0);
         default: usage(stderr); exit(2);
         }

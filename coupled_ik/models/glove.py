@@ -859,7 +859,9 @@ class GloveModel:
         Args:
             T_glove_tip_targets: ``{digit: T_glove_tip}`` targets, 4x4 or (N, 4, 4), in
                 ``glove_base`` (hand fingertip frames through ``inv(T_palm_glove)``).
-            q0: seed readings (rad): a dict, a vector (``joint_names`` order) or (N, n) array.
+            q0: seed readings (rad): a dict, a vector (``joint_names`` order) or (N, n) array;
+                used for the thumb's R and for digits without a closed form (default: R at 0,
+                other joints mid-range).
             position_tolerance: tip position error (m) below which a digit counts as reached.
             max_iterations: iteration limit of the numerical refinement.
 
@@ -885,6 +887,11 @@ class GloveModel:
             raise ValueError("targets must share one shape (N, 4, 4)")
         n = sizes.pop()
         seed = self._seed(q0, n)
+        if q0 is None:  # numerical digits start mid-range (a bent linkage, not the straight zero)
+            for d, planar in self._planar.items():
+                if planar is None:
+                    idx = self._chain_index[d]
+                    seed[:, idx] = 0.5 * (self.lower[idx] + self.upper[idx])
         readings, pos_err, rot_err, reached = {}, {}, {}, {}
         for d, T in targets.items():
             chain = self._chains[d]

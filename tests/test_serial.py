@@ -276,6 +276,8 @@ def test_missing_port_is_a_device_error(tmp_path):
     path = str(tmp_path / "no-such-tty")
     with pytest.raises(DeviceError, match=re.escape(path)):
         SerialSource(path).open()
+    with pytest.raises(DeviceError, match="nonsense://x"):
+        SerialSource("nonsense://x").open()
 
 
 def test_refused_rate_is_a_device_error(emulator_exe):

@@ -362,12 +362,13 @@ def test_board_and_vendor_bridge_merged_live(emulator_exe):
         s.close()
 
     try:
+        vendor.open()  # the bridge streams before the board starts: no start-up staleness
+        thread = threading.Thread(target=bridge, args=(vendor.address[1],), daemon=True)
+        thread.start()
+        time.sleep(0.1)
         board = SerialSource(path, rate_hz=200)
         merged = MergedSource(board, vendor, stale_after=0.1)
         merged.open()
-        thread = threading.Thread(target=bridge, args=(vendor.address[1],), daemon=True)
-        thread.start()
-        time.sleep(0.2)
         live = list(merged.samples(max_samples=200))
         stop.set()
         thread.join(5)

@@ -40,6 +40,7 @@ from coupled_ik.drivers.protocol import (
     DEFAULT_CHANNEL_MAP,
     INFO_COMMAND,
     PING_COMMAND,
+    PROTOCOL_VERSION,
     DeviceInfo,
     Frame,
     FrameDecoder,
@@ -153,7 +154,7 @@ class SerialSource(GloveSource):
             return
         try:
             self._connect()
-        except _PORT_ERRORS as exc:
+        except (*_PORT_ERRORS, ValueError) as exc:  # ValueError: a malformed URL
             raise DeviceError(f"{self.url}: cannot open: {exc}") from exc
         self._open = True
         self._last_alive = time.monotonic()
@@ -326,6 +327,13 @@ class SerialSource(GloveSource):
             except DeviceError as exc:
                 log.warning("%s: %s", self.url, exc)
                 self._stats.last_error = str(exc)
+                return
+            if self.info.protocol_version != PROTOCOL_VERSION:
+                self._stats.last_error = (
+                    f"the board speaks protocol {self.info.protocol_version}, this driver "
+                    f"{PROTOCOL_VERSION}: its frames will be rejected (update one of them)"
+                )
+                log.error("%s: %s", self.url, self._stats.last_error)
         elif line.startswith("OK RATE"):
             self._rate_acked = True
         elif line.startswith("ERR"):

@@ -446,7 +446,8 @@ static void usage(FILE *out)
         "  --exit-after N      exit after N frames\n"
         "  --seed N            random seed for garbage and corruption (default 1)\n"
         "  --absolute-time     timestamps are CLOCK_MONOTONIC [us], not time since start\n"
-        "The first stdout line is the path to open. Statistics go to stderr on exit.\n",
+        "The first stdout line is the pty's slave path (with --tty: that path); open it, or\n"
+        "the --link path, which survives --replug-after. Statistics go to stderr on exit.\n",
         out);
 }
 
@@ -637,7 +638,7 @@ int main(int argc, char **argv)
     } else {
         open_pty(e);
     }
-    printf("%s\n", e->link_path != NULL ? e->link_path : e->slave_path);
+    printf("%s\n", e->slave_path); /* the pty's slave side (or the --tty path) */
     fflush(stdout);
 
     e->t0_ns = mono_ns();

@@ -78,14 +78,14 @@ import numpy as np
 import pinocchio as pin
 import yaml
 
-from coupled_ik.errors import ModelError, ProfileError, UnknownNameError
+from coupled_ik.errors import CoupledIKError, ModelError, ProfileError, UnknownNameError
 from coupled_ik.models import naming
 from coupled_ik.models.hand import DEFAULT_GEOMETRY as _HAND_GEOMETRY
 from coupled_ik.models.hand import SIDES, _mirror_axis
 from coupled_ik.models.kinematics import KinematicTree
 from coupled_ik.models.naming import DIGITS, GLOVE_BASE_FRAME, GLOVE_JOINT_NAMES
 from coupled_ik.models.profile_io import Reader, dump_yaml, load_yaml
-from coupled_ik.models.transforms import make_T, rot_y
+from coupled_ik.models.transforms import log_SO3, make_T, rot_y
 from coupled_ik.models.urdf import UrdfBuilder
 
 log = logging.getLogger(__name__)
@@ -478,8 +478,6 @@ def _rodrigues(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
 
 def _log_SO3_batch(R: np.ndarray) -> np.ndarray:
     """Rotation vectors (N, 3) of rotations (N, 3, 3), robust near 0 and pi."""
-    from coupled_ik.models.transforms import log_SO3
-
     cos = np.clip((np.trace(R, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
     angle = np.arccos(cos)
     w = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], -1)
@@ -618,7 +616,7 @@ class _PlanarFollower:
         self.sig_f = float(np.sign(w_f @ self.n))
         self.sig_t = float(np.sign(w_t @ self.n))
         self.p_s, p_b, p_f, p_t = chain.points[split : split + 4]
-        # points[i] is any point on the axis: B, F, T joint origins are where the links meet
+        # every point of an axis projects to the same plane point: l1, l2 are axis distances
         self.e2 = np.cross(self.w_s, self.n)  # forward, in the flexion plane
         self.e1 = np.cross(self.e2, self.n)  # e1 x e2 = n: 2-D angles turn like the joints
         self.tip0 = chain.tip0
@@ -705,8 +703,8 @@ class GloveFollow:
         position_error: ``{digit: m}`` distance between the glove tip and its target.
         orientation_error: ``{digit: rad}`` geodesic angle between glove tip and target (the
             yaw mismatch of the long fingers and the thumb's orientation residual are here).
-        reached: ``{digit: bool}`` position within ``position_tolerance`` with every joint
-            inside its limits.
+        reached: ``{digit: bool}`` the tip within ``position_tolerance`` of a finite target,
+            with the readings clipped to the joint limits (they always are).
     """
 
     readings: dict[str, np.ndarray]
@@ -738,6 +736,8 @@ class GloveModel:
         digits: the digits present, thumb first.
         joint_names: their glove joints, in :data:`naming.GLOVE_JOINT_NAMES` order.
         lower, upper: joint limits (rad) in ``joint_names`` order.
+        side: ``"right"`` or ``"left"`` (from the profile; for a foreign URDF guessed from the
+            thumb and little tips, None without them).
     """
 
     def __init__(self, urdf: str, profile: GloveProfile | None = None, source: str | None = None):
@@ -773,7 +773,7 @@ class GloveModel:
         self.joint_names: tuple[str, ...] = self.tree.joint_names
         self.lower = self.tree.lower
         self.upper = self.tree.upper
-        self.side = profile.side if profile is not None else None
+        self.side = profile.side if profile is not None else self._guess_side()
         self._chains = {d: _SerialChain.from_tree(self.tree, d) for d in self.digits}
         self._chain_index = {
             d: np.array([self.joint_names.index(j) for j in c.joints])
@@ -787,6 +787,12 @@ class GloveModel:
             except ValueError as exc:
                 log.info("glove %s chain is not planar (%s): numerical follow only", d, exc)
                 self._planar[d] = None
+
+    def _guess_side(self) -> str | None:
+        if "thumb" not in self.digits or "little" not in self.digits:
+            return None
+        T = self.fingertip_frames(None)
+        return "right" if T["thumb"][0, 3] > T["little"][0, 3] else "left"
 
     @classmethod
     def default(cls, side: str = "right") -> GloveModel:
@@ -835,7 +841,10 @@ class GloveModel:
         """
         Q = np.asarray(readings, dtype=float)
         if Q.ndim != 2 or Q.shape[1] != len(self.joint_names):
-            raise ValueError(f"expected readings of shape (N, {len(self.joint_names)})")
+            raise CoupledIKError(
+                f"fingertip_frames_batch: expected readings of shape (N, {len(self.joint_names)}),"
+                f" got {Q.shape}"
+            )
         return {d: c.forward(Q[:, self._chain_index[d]]) for d, c in self._chains.items()}
 
     # -- glove IK ----------------------------------------------------------------------------
@@ -880,11 +889,11 @@ class GloveModel:
             if single is None:
                 single = is_single
             elif single != is_single:
-                raise ValueError("targets must all be 4x4 or all (N, 4, 4)")
+                raise CoupledIKError("follow: targets must all be 4x4 or all (N, 4, 4)")
             targets[d] = T[None] if is_single else T
         sizes = {T.shape[0] for T in targets.values()}
         if len(sizes) != 1 or any(T.shape[1:] != (4, 4) for T in targets.values()):
-            raise ValueError("targets must share one shape (N, 4, 4)")
+            raise CoupledIKError("follow: targets must share one shape (N, 4, 4)")
         n = sizes.pop()
         seed = self._seed(q0, n)
         if q0 is None:  # numerical digits start mid-range (a bent linkage, not the straight zero)
@@ -923,7 +932,10 @@ class GloveModel:
         if arr.ndim == 1:
             arr = self.vector(arr)
         if arr.shape not in ((n, len(self.joint_names)), (len(self.joint_names),)):
-            raise ValueError(f"q0: expected shape ({n}, {len(self.joint_names)})")
+            raise CoupledIKError(
+                f"follow: q0 must have shape ({len(self.joint_names)},) or "
+                f"({n}, {len(self.joint_names)}), got {arr.shape}"
+            )
         return np.broadcast_to(arr, (n, len(self.joint_names))).copy()
 
     def _follow_digit(self, d, chain, T, seed, max_iterations) -> np.ndarray:

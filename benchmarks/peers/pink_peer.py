@@ -1,0 +1,230 @@
+"""pink (``pin-pink``, Pinocchio task-space IK) as a comparison peer, behind the Solver interface.
+
+The same estimator written with pink's own tasks, iterated to convergence per frame:
+
+- one ``pink.FrameTask`` per targeted fingertip (``<digit>_ee_link``): ``position_cost``
+  ``1/sigma_pos`` (1/m), ``orientation_cost`` per local axis of the fingertip frame
+  ``1/sigma_axis`` (1/rad; flexion, yaw, roll as in CoupledSolver). pink's costs multiply the
+  error, so its weights are the square roots of CoupledSolver's inverse variances. pink's
+  frame error is the SE(3) log of the current-to-target pose in the current frame (a body
+  twist), not CoupledSolver's separate position and ``log3`` orientation errors: the two
+  problems coincide at a reachable target and differ slightly on noisy ones.
+- one ``pink.JointCouplingTask`` per long finger, ``q_dip - r q_pip = 0``, cost
+  ``1/sigma_coupling`` (1/rad);
+- ``pink.PostureTask`` towards 0 with cost ``sqrt(regularization)``, and on warm starts,
+  if ``sigma_motion_deg`` is set, one towards the previous frame;
+- joint limits: ``pink.limits.ConfigurationLimit`` (velocity limits off).
+
+Each frame: ``v = solve_ik(configuration, tasks, dt=1, solver="proxqp")``, integrate, repeat
+until the largest joint step is below ``tolerance`` or ``max_iterations``. ProxQP gets the
+same tight settings as :class:`coupled_ik.ik.qp.QPSolver` (the problem mixes weights from
+1e-6 to 1e6; ProxQP's defaults leave the weakly weighted directions unsolved). Cold starts are
+seeded like CoupledSolver's (closed-form per digit) so that both iterate from the same start.
+
+Install: ``pip install pin-pink`` (the ``bench`` extra).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+
+import numpy as np
+
+from coupled_ik.errors import CoupledIKError, SolverError
+from coupled_ik.ik.analytic import AnalyticFingerSolver
+from coupled_ik.ik.base import Solution, Solver, Targets, seed_configuration
+from coupled_ik.ik.coupled import Coupling
+from coupled_ik.models import naming
+from coupled_ik.models.hand import HandModel
+from coupled_ik.models.naming import DIGITS
+
+INSTALL_HINT = "pink is the PyPI package pin-pink: pip install pin-pink (the bench extra)"
+DEFAULT_COUPLING = Coupling()
+_DEG = math.pi / 180.0
+
+
+def pink_available() -> tuple[bool, str]:
+    """Whether pink imports; its version or the reason it does not."""
+    try:
+        import pink
+    except ImportError as exc:
+        return False, f"{exc}; {INSTALL_HINT}"
+    return True, f"pin-pink {pink.__version__}"
+
+
+class PinkSolver(Solver):
+    """CoupledSolver's estimator written with pink's FrameTask and JointCouplingTask.
+
+    Args:
+        hand: the hand model.
+        coupling: the PIP-DIP coupling, or None to turn it off.
+        sigma_position_mm, sigma_orientation_deg, sigma_yaw_deg, sigma_roll_deg,
+            sigma_motion_deg, regularization: as in CoupledSolver (mm, deg, 1/rad^2).
+        max_iterations: IK steps at most per frame (cold starts get twice as many).
+        tolerance: stop when the largest joint step is below this (rad).
+        config_limit_gain: pink's ``ConfigurationLimit`` gain in (0, 1]: the fraction of the
+            distance to a limit one step may cover (pink's default 0.5; 0.95 reaches a limit
+            in a few steps without stepping over it by rounding).
+        qp_settings: keyword arguments for ProxQP through qpsolvers.
+        reach_tolerance_mm: fingertip error (mm) above which a solve is not ``converged``.
+    """
+
+    name = "pink"
+
+    def __init__(
+        self,
+        hand: HandModel,
+        coupling: Coupling | None = DEFAULT_COUPLING,
+        *,
+        sigma_position_mm: float = 1.0,
+        sigma_orientation_deg: float = 3.0,
+        sigma_yaw_deg: float = 30.0,
+        sigma_roll_deg: float = 60.0,
+        sigma_motion_deg: float | None = None,
+        regularization: float = 1e-6,
+        max_iterations: int = 30,
+        tolerance: float = 1e-7,
+        config_limit_gain: float = 0.95,
+        qp_settings: Mapping[str, float] | None = None,
+        reach_tolerance_mm: float = 3.0,
+    ):
+        super().__init__(hand, reach_tolerance_mm)
+        try:
+            import pink
+            from pink.limits import ConfigurationLimit
+        except ImportError as exc:
+            raise SolverError(f"PinkSolver: {exc}; {INSTALL_HINT}") from exc
+        if not 0 < config_limit_gain <= 1:
+            raise CoupledIKError("PinkSolver: config_limit_gain must be in (0, 1]")
+        self._pink = pink
+        self.coupling = coupling
+        self.max_iterations = int(max_iterations)
+        self.tolerance = float(tolerance)
+        self.qp_settings = dict(
+            qp_settings
+            if qp_settings is not None
+            else {"eps_abs": 1e-10, "eps_rel": 0.0, "rho": 1e-9}
+        )
+        model = hand.tree.model
+        self.model = model
+        self.data = model.createData()
+        self._q_index = np.array([model.idx_qs[model.getJointId(j)] for j in hand.joint_names])
+        self._q_full = np.zeros(model.nq)
+        import pinocchio as pin
+
+        self._pin = pin
+        pin.framesForwardKinematics(model, self.data, self._q_full)
+        self.T_world_palm = self.data.oMf[model.getFrameId(naming.PALM_FRAME)].copy()
+
+        flex, yaw = 1.0 / (sigma_orientation_deg * _DEG), 1.0 / (sigma_yaw_deg * _DEG)
+        roll = 0.0 if math.isinf(sigma_roll_deg) else 1.0 / (sigma_roll_deg * _DEG)
+        self.frame_tasks = {}
+        for d in DIGITS:
+            ori = [yaw, flex, roll] if d == "thumb" else [flex, yaw, roll]
+            self.frame_tasks[d] = pink.FrameTask(
+                naming.hand_tip_frame(d),
+                position_cost=1.0 / (sigma_position_mm * 1e-3),
+                orientation_cost=ori,
+            )
+        config0 = pink.Configuration(model, self.data, self._q_full)
+        self.coupling_tasks = []
+        if coupling is not None and coupling.weight > 0:
+            for f, r in coupling.ratios().items():
+                self.coupling_tasks.append(
+                    pink.JointCouplingTask(
+                        [naming.hand_joint(f, "distal"), naming.hand_joint(f, "middle")],
+                        [1.0, -r],
+                        math.sqrt(coupling.weight),
+                        config0,
+                    )
+                )
+        self.rest_task = None
+        if regularization > 0:
+            self.rest_task = pink.PostureTask(cost=math.sqrt(regularization))
+            self.rest_task.set_target(np.zeros(model.nq))
+        self.motion_task = None
+        if sigma_motion_deg is not None:
+            self.motion_task = pink.PostureTask(cost=1.0 / (sigma_motion_deg * _DEG))
+        self.limits = [ConfigurationLimit(model, config_limit_gain=config_limit_gain)]
+        self._seed = seed_configuration(hand)
+        self._analytic = AnalyticFingerSolver(hand) if hand.profile is not None else None
+
+    def _full(self, qvec: np.ndarray) -> np.ndarray:
+        q = self._q_full.copy()
+        q[self._q_index] = qvec
+        return q
+
+    def solve(
+        self, targets: Targets, q0: Mapping[str, float] | np.ndarray | None = None
+    ) -> Solution:
+        t0 = time.perf_counter()
+        targets = self._check_targets(targets)
+        pink, pin = self._pink, self._pin
+        tasks = []
+        for d, T in targets.items():
+            T_world = self.T_world_palm * pin.SE3(T[:3, :3].copy(), T[:3, 3].copy())
+            self.frame_tasks[d].set_target(T_world)
+            tasks.append(self.frame_tasks[d])
+        tasks += self.coupling_tasks
+        if self.rest_task is not None:
+            tasks.append(self.rest_task)
+        if q0 is None:
+            q = self._seed.copy()
+            if self._analytic is not None:
+                for d, T in targets.items():
+                    q[self._digit_index[d]] = self._analytic.solve_digit(d, T)[0][0]
+            n_max = 2 * self.max_iterations
+        else:
+            q = self.hand.clip(self.hand.vector(q0).astype(float))
+            if self.motion_task is not None:
+                self.motion_task.set_target(self._full(q))
+                tasks.append(self.motion_task)
+            n_max = self.max_iterations
+        config = pink.Configuration(self.model, self.data, self._full(q), copy_data=False)
+        done = False
+        iterations = 0
+        for iterations in range(1, n_max + 1):  # noqa: B007 (the count is reported)
+            try:
+                v = pink.solve_ik(
+                    config,
+                    tasks,
+                    1.0,
+                    solver="proxqp",
+                    damping=1e-12,
+                    limits=self.limits,
+                    safety_break=False,
+                    **self.qp_settings,
+                )
+            except Exception as exc:  # pink.exceptions.NoSolutionFound and backend errors
+                raise SolverError(f"pink IK step failed: {exc}") from exc
+            config.integrate_inplace(v, 1.0)
+            if np.max(np.abs(v)) < self.tolerance:
+                done = True
+                break
+        qvec = self.hand.clip(np.array(config.q[self._q_index]))
+        pos, rot, lim = self._quality(qvec, targets)
+        coupling = {}
+        if self.coupling is not None:
+            index = self.hand.joint_names.index
+            for f, r in self.coupling.ratios().items():
+                coupling[f] = float(
+                    qvec[index(naming.hand_joint(f, "distal"))]
+                    - r * qvec[index(naming.hand_joint(f, "middle"))]
+                )
+        converged = done and max(pos.values(), default=0.0) <= self.reach_tolerance
+        return Solution(
+            q_array=qvec,
+            joint_names=self.hand.joint_names,
+            converged=bool(converged),
+            iterations=iterations,
+            tip_position_error=pos,
+            tip_orientation_error=rot,
+            coupling_residual=coupling,
+            at_limits=lim,
+            solve_time=time.perf_counter() - t0,
+        )
+
+
+__all__ = ["INSTALL_HINT", "PinkSolver", "pink_available"]

@@ -569,6 +569,8 @@ def free_motion(
     Key postures are drawn every ``key_interval`` s (jittered +-30 %) with
     :func:`sample_functional_postures` and joined by a shape-preserving cubic (PCHIP), which
     does not overshoot its key values, so every frame stays inside the ranges and limits.
+    The abduction envelope (:func:`abduction_envelope`) holds at the key postures and
+    approximately (within about 2 deg) between them.
     """
     hand = _hand(hand)
     rng = np.random.default_rng(seed)

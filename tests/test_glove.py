@@ -255,3 +255,19 @@ def test_committed_glove_files_are_current():
     # the committed profile is the one the committed URDF comes from
     committed = GloveProfile.load(ROBOTS_DIR / "augmented_dexmo" / "profile.yaml")
     assert glove_urdf(committed) == files["augmented_dexmo/augmented_dexmo.urdf"]
+
+
+def test_batched_jacobians_match_pinocchio(right_glove):
+    """The numpy chain Jacobians used by the thumb's refinement equal Pinocchio's."""
+    Q = _random_readings(right_glove, 5, seed=6)
+    for d in naming.DIGITS:
+        chain = right_glove._chains[d]
+        idx = right_glove._chain_index[d]
+        tips, J = chain.forward_jacobian(Q[:, idx])
+        for k, q in enumerate(Q):
+            poses, jacs = right_glove.tree.frame_jacobians(q)
+            f = right_glove.digits.index(d)
+            np.testing.assert_allclose(tips[k], poses[f], atol=1e-12)
+            np.testing.assert_allclose(J[k], jacs[f][:, idx], atol=1e-12)
+            others = np.delete(np.arange(len(q)), idx)
+            assert np.abs(jacs[f][:, others]).max() == 0.0

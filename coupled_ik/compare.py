@@ -42,7 +42,9 @@ per-frame data in :attr:`Comparison.results` stay SI):
   through the variant's public API (``solver.solve``), in microseconds; with ``repeats > 1``
   each frame's time is its median over the repeats. ``throughput_fps``: solved frames per
   second of summed frame time. ``timing`` says how a runner measured (``"per frame"``,
-  ``"batch, amortized"``, ``"per frame, in a worker process"``).
+  ``"batch, amortized"``, ``"per frame, in a worker process"``). ``wall_s``: wall-clock
+  seconds of the whole run (median over repeats), overheads outside the frames included
+  (a worker process's start, file exchange).
 
 Invalid frames (None targets) are skipped, counted in ``invalid``, and keep the previous
 solution as the next warm start, like :meth:`Solver.solve_sequence`.
@@ -393,9 +395,9 @@ def _as_runner(variant: Variant, hand: HandModel, name: str) -> Runner:
         if tuple(variant.hand.joint_names) != tuple(hand.joint_names):
             raise CoupledIKError(f"variant {name!r}: its hand has other joints than the table's")
         return SolverRunner(variant)
-    if isinstance(variant, Runner):
+    if isinstance(variant, Runner) and not isinstance(variant, type):
         return variant
-    if callable(variant):
+    if callable(variant):  # a factory, classes included
         made = variant(hand)
         if isinstance(made, (Solver, Runner)):
             return _as_runner(made, hand, name)
@@ -437,8 +439,13 @@ def compare(
     results: dict[tuple[str, str], RunResult] = {}
     for vname, runner in runners.items():
         for sc in scenarios:
-            runs = [runner.run(hand, sc) for _ in range(repeats)]
+            runs, walls = [], []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                runs.append(runner.run(hand, sc))
+                walls.append(time.perf_counter() - t0)
             res = runs[0]
+            res.notes.setdefault("wall_s", float(np.median(walls)))
             if repeats > 1:
                 res = dataclasses.replace(
                     res, frame_time=np.median(np.stack([r.frame_time for r in runs]), axis=0)
@@ -520,6 +527,8 @@ def metrics(hand: HandModel, scenario: Scenario, result: RunResult) -> dict[str,
             throughput_fps=math.nan,
         )
     row["timing"] = result.timing
+    if "wall_s" in result.notes:
+        row["wall_s"] = float(result.notes["wall_s"])
     return row
 
 

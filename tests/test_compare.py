@@ -69,6 +69,7 @@ def test_every_kind_of_variant_on_the_same_scenarios(right_hand):
         "coupled": CoupledSolver(right_hand, coupling=None),  # an instance
         "dls": DLSSolver,  # a factory: the class itself
         "floor": AnalyticBatchRunner(right_hand),  # a Runner
+        "floor_class": AnalyticBatchRunner,  # a Runner class as its own factory
     }
     table = compare(right_hand, variants, scenarios)
     assert [(r["variant"], r["scenario"]) for r in table.rows] == [

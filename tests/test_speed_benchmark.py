@@ -1,0 +1,65 @@
+"""The speed benchmark and the compare example run end to end at small size."""
+
+from __future__ import annotations
+
+import json
+import runpy
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from benchmarks import speed  # noqa: E402
+from benchmarks.peers.kdl import kdl_available  # noqa: E402
+from benchmarks.peers.pink_peer import pink_available  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("speed")
+    data = speed.run(["--quick", "--out", str(out)])
+    return out, data
+
+
+def test_quick_run_writes_the_tables(quick_run):
+    out, data = quick_run
+    assert json.loads((out / "speed_quick.json").read_text()) == json.loads(json.dumps(data))
+    md = (out / "speed_quick.md").read_text()
+    for heading in ("streaming (warm starts)", "cold starts", "number of digits", "frames"):
+        assert heading in md
+    expected = {"analytic_batch", "analytic", "coupled", "coupled_nocoupling", "qp", "dls"}
+    if kdl_available()[0]:
+        expected |= {"kdl_nr_jl", "kdl_lma"}
+    if pink_available()[0]:
+        expected.add("pink")
+    for scenario in ("stream", "stream_noisy", "cold"):
+        rows = [r for r in data["main"] if r["scenario"] == scenario]
+        assert {r["variant"] for r in rows} == expected
+        floor = next(r for r in rows if r["variant"] == "analytic_batch")
+        assert floor["x_floor"] == pytest.approx(1.0)
+        assert all(r["latency_p50_us"] > 0 for r in rows)
+    assert len({r["scenario"] for r in data["digits"]}) == 5
+    meta = data["meta"]
+    assert meta["machine"]["cores"] >= 1 and meta["machine"]["versions"]["placo"]
+    assert meta["load_before"] is None or len(meta["load_before"]) == 3
+
+
+def test_quick_run_profiles_the_coupled_solver(quick_run):
+    _, data = quick_run
+    prof = data["coupled_profile_s_per_frame"]
+    measured = ["qp_steps (PlaCo ik.solve)", "update_kinematics", "_check_targets"]
+    measured += ["_quality_from_robot", "_configure", "_set_q"]
+    assert all(prof[k] > 0 for k in measured)
+    assert sum(prof[k] for k in measured) < prof["total"]  # the rest is what Python adds
+    assert prof["qp_steps (PlaCo ik.solve)"] < prof["total"]
+    assert prof["iterations_per_frame"] >= 1
+    assert [r["tasks"] for r in data["coupled_what_if_bare_step"]] == [6, 11, 16, 21, 25]
+
+
+def test_example_compare_runs(capsys):
+    runpy.run_path(str(ROOT / "benchmarks" / "example_compare.py"), run_name="__main__")
+    out = capsys.readouterr().out
+    assert "| coupled stiff |" in out and "rmse_dip_deg" in out

@@ -17,21 +17,62 @@ from coupled_ik.errors import (
     SolverError,
     UnknownNameError,
 )
+from coupled_ik.ik import (
+    AnalyticFingerSolver,
+    CoupledSolver,
+    Coupling,
+    DLSSolver,
+    Solution,
+    Solver,
+)
+from coupled_ik.ik.regression import RegressionCalibration, RegressionSolver
+from coupled_ik.models.anthropometry import profile_from_hand_size
+from coupled_ik.models.glove import (
+    DEFAULT_T_PALM_GLOVE,
+    GloveModel,
+    GloveProfile,
+    default_alignment,
+)
+from coupled_ik.models.hand import HandModel, HandProfile
 from coupled_ik.models.naming import DIGITS, GLOVE_JOINT_NAMES, HAND_JOINT_NAMES, LONG_FINGERS
+from coupled_ik.pipeline import Pipeline, Summary, joint_errors
+from coupled_ik.recordings import Recording, read_recording, read_table, write_table
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "DEFAULT_T_PALM_GLOVE",
     "DIGITS",
     "GLOVE_JOINT_NAMES",
     "HAND_JOINT_NAMES",
     "LONG_FINGERS",
+    "AnalyticFingerSolver",
     "CalibrationError",
     "CoupledIKError",
+    "CoupledSolver",
+    "Coupling",
+    "DLSSolver",
     "DeviceError",
+    "GloveModel",
+    "GloveProfile",
+    "HandModel",
+    "HandProfile",
     "ModelError",
+    "Pipeline",
     "ProfileError",
+    "Recording",
     "RecordingError",
+    "RegressionCalibration",
+    "RegressionSolver",
+    "Solution",
+    "Solver",
     "SolverError",
+    "Summary",
     "UnknownNameError",
+    "default_alignment",
+    "joint_errors",
+    "profile_from_hand_size",
+    "read_recording",
+    "read_table",
+    "write_table",
 ]

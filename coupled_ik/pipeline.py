@@ -267,8 +267,8 @@ class Pipeline:
             cols[tip_error_column(d)] = tip_err[d]
         for d in digits:
             cols[tip_orientation_column(d)] = ori_err[d]
-        for name in rec.true_names:
-            cols[name] = rec[name]
+        for joint in rec.true_names:
+            cols[TRUE_PREFIX + joint] = rec[TRUE_PREFIX + joint]
         errs = np.column_stack([tip_err[d] for d in digits])[ok] if ok.any() else np.zeros((0,))
         summary = Summary(
             frames=n,

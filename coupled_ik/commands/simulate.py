@@ -1,0 +1,119 @@
+"""``coupled-ik simulate``: a synthetic glove recording with the ground-truth hand angles."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from coupled_ik.commands import common
+
+MOTIONS = ("demo", "grasp", "pinch", "bends", "spread", "thumb", "free", "study")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        required=True,
+        metavar="REC",
+        help="recording to write (.csv or .parquet)",
+    )
+    p.add_argument(
+        "--motion",
+        choices=MOTIONS,
+        default="demo",
+        help="hand motion (default: demo, ~17 s of grasps, a decoupled pinch, "
+        "isolated bends, spreads and thumb motion)",
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="duration of --motion free, seconds (default 10)",
+    )
+    p.add_argument(
+        "--rate", type=float, default=100.0, metavar="HZ", help="glove frame rate, Hz (default 100)"
+    )
+    p.add_argument(
+        "--noise-deg",
+        type=float,
+        default=0.0,
+        metavar="DEG",
+        help="sensor noise standard deviation, degrees (default 0)",
+    )
+    p.add_argument(
+        "--bias-deg",
+        type=float,
+        default=0.0,
+        metavar="DEG",
+        help="constant sensor bias, degrees (default 0)",
+    )
+    p.add_argument("--tremor", action="store_true", help="add physiological tremor (8-12 Hz)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    common.add_model_arguments(p)
+
+
+def make_motion(
+    name: str, hand, rate: float, seed: int, duration: float = 10.0, tremor: bool = False
+):
+    """The named motion of :mod:`coupled_ik.synth` on ``hand``."""
+    from coupled_ik import synth
+
+    kw = {"rate": rate, "seed": seed, "tremor": synth.Tremor() if tremor else None}
+    if name == "demo":
+        return synth.default_demo_motion(hand, **kw)
+    if name == "grasp":
+        return synth.power_grasp(hand, n_grasps=3, **kw)
+    if name == "pinch":
+        return synth.precision_pinch(hand, **kw)
+    if name == "bends":
+        return synth.concatenate(
+            [
+                synth.isolated_bend(hand, kind=k, target=math.radians(t), hold_time=1.0, **kw)
+                for k in ("proximal", "middle", "distal")
+                for t in (20, 45)
+            ]
+        )
+    if name == "spread":
+        return synth.finger_spread(hand, n_spreads=3, **kw)
+    if name == "thumb":
+        return synth.thumb_motion(hand, **kw)
+    if name == "free":
+        return synth.free_motion(hand, duration=duration, **kw)
+    if name == "study":
+        return synth.study_protocol(hand, **kw)
+    raise ValueError(name)
+
+
+def run(args: argparse.Namespace) -> int:
+    from coupled_ik import synth
+    from coupled_ik.errors import CoupledIKError
+    from coupled_ik.recordings import write_table
+
+    if not args.rate > 0 or args.noise_deg < 0:
+        raise CoupledIKError("--rate must be > 0 and --noise-deg >= 0")
+    hand = common.load_hand(args)
+    glove = common.load_glove(args, hand.side)
+    T_palm_glove = common.load_alignment(args, hand.side)
+    motion = make_motion(args.motion, hand, args.rate, args.seed, args.duration, args.tremor)
+    cols = synth.simulate_recording(
+        hand,
+        glove,
+        T_palm_glove,
+        motion,
+        noise=math.radians(args.noise_deg),
+        bias=math.radians(args.bias_deg) if args.bias_deg else None,
+        seed=args.seed,
+    )
+    write_table(args.output, cols)
+    n = len(cols["time"])
+    bad = int(n - cols["valid"].sum()) if "valid" in cols else 0
+    print(
+        f"wrote {args.output}: {n} frames, {cols['time'][-1]:.1f} s at {args.rate:g} Hz, "
+        f"motion {args.motion}, noise {args.noise_deg:g} deg"
+        + (f", {bad} frames the glove could not follow (valid = 0)" if bad else "")
+    )
+    return 0

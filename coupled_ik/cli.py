@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.util
 import sys
 from collections.abc import Sequence
 
@@ -20,6 +21,12 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "solve": ("coupled_ik.commands.solve", "solve glove recordings into hand joint angles"),
     "simulate": ("coupled_ik.commands.simulate", "write a synthetic recording with ground truth"),
     "demo": ("coupled_ik.commands.demo", "simulate, solve with every solver, compare errors"),
+    "calibrate": (
+        "coupled_ik.commands.calibrate",
+        "calibrate sensors, alignment, hand, regression",
+    ),
+    "record": ("coupled_ik.commands.record", "record a glove to a file (raw and calibrated)"),
+    "stream": ("coupled_ik.commands.stream", "live solve from a glove, publish over UDP"),
     "regen": ("coupled_ik.commands.regen", "regenerate the committed model files in robots/"),
 }
 
@@ -32,6 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"coupled-ik {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module, help_text) in COMMANDS.items():
+        if importlib.util.find_spec(module) is None:  # a command still being built
+            continue
         p = sub.add_parser(name, help=help_text, description=help_text)
         p.set_defaults(_module=module)
         _options(module).add_arguments(p)

@@ -17,7 +17,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from coupled_ik.errors import CoupledIKError, RecordingError
-from coupled_ik.ik.base import Solution, Solver
+from coupled_ik.ik.base import Solution, Solver, WarmStart
 from coupled_ik.models import naming
 from coupled_ik.models.hand import HandModel
 from coupled_ik.models.naming import DIGITS
@@ -132,6 +132,24 @@ class Pipeline:
             raise RecordingError("no digit has all of its glove joint columns")
         return tuple(out)
 
+    def solve_frame(
+        self,
+        readings: Mapping[str, float],
+        q0: np.ndarray | None = None,
+        digits: tuple[str, ...] | None = None,
+    ) -> Solution:
+        """One frame: glove readings (rad) -> FK -> alignment -> IK (warm start ``q0``)."""
+        targets = self.targets(readings)
+        if digits is not None:
+            targets = {d: targets[d] for d in digits}
+        if getattr(self.solver, "uses_readings", False):
+            return self.solver.solve_readings(readings, targets, q0)
+        return self.solver.solve(targets, q0)
+
+    def stream(self, digits: tuple[str, ...] | None = None, predict: bool = False) -> FrameStream:
+        """A frame-by-frame solver for live data, warm-starting each frame."""
+        return FrameStream(self, digits, predict)
+
     # -- a recording -------------------------------------------------------------------------
     def glove_angles(self, rec: Recording) -> tuple[dict[str, np.ndarray], np.ndarray, dict]:
         """Glove joint angles (rad) from a recording's angle or raw columns.
@@ -221,7 +239,7 @@ class Pipeline:
         from tqdm import tqdm
 
         t0 = time.perf_counter()
-        prev: np.ndarray | None = None
+        stream = self.stream(digits)
         index = {name: i for i, name in enumerate(names)}
         rows = range(n)
         bar = tqdm(
@@ -234,20 +252,14 @@ class Pipeline:
             mininterval=0.5,
         )
         readings = dict.fromkeys(names, 0.0)
-        uses_readings = getattr(self.solver, "uses_readings", False)
         for i in bar:
             if not ok[i]:
+                stream.gap()
                 continue
             row = mat[i]
             for name, j in index.items():
                 readings[name] = row[j]
-            targets = self.targets(readings)
-            targets = {d: targets[d] for d in digits}
-            if uses_readings:
-                sol: Solution = self.solver.solve_readings(readings, targets, prev)
-            else:
-                sol = self.solver.solve(targets, prev)
-            prev = sol.q_array
+            sol = stream.step(readings)
             q_out[i] = sol.q_array
             converged[i] = sol.converged
             iterations[i] = sol.iterations
@@ -281,6 +293,34 @@ class Pipeline:
             invalid_reasons=reasons,
         )
         return cols, summary
+
+
+class FrameStream:
+    """Frame-by-frame solving for live data: warm starts, gaps, counts.
+
+    Use :meth:`Pipeline.stream`. ``step(readings)`` solves one frame; ``gap()`` marks an
+    invalid frame (no velocity is extrapolated across it).
+    """
+
+    def __init__(self, pipeline: Pipeline, digits: tuple[str, ...] | None, predict: bool):
+        self.pipeline = pipeline
+        self.digits = digits
+        self.warm = WarmStart(pipeline.hand, None, predict)
+        self.solved = 0
+        self.invalid = 0
+
+    def step(self, readings: Mapping[str, float]) -> Solution:
+        sol = self.pipeline.solve_frame(readings, self.warm.guess(), self.digits)
+        self.warm.update(sol.q_array)
+        self.solved += 1
+        return sol
+
+    def gap(self) -> None:
+        self.warm.gap()
+        self.invalid += 1
+
+    def reset(self) -> None:
+        self.warm.reset()
 
 
 def joint_errors(

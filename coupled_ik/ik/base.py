@@ -96,7 +96,7 @@ class Solver(abc.ABC):
         self,
         frames: Iterable[Targets | None],
         q0: Mapping[str, float] | np.ndarray | None = None,
-        predict: bool = True,
+        predict: bool = False,
     ) -> Iterator[Solution | None]:
         """Solve a stream of frames, each warm-started from the previous solutions.
 
@@ -104,24 +104,19 @@ class Solver(abc.ABC):
             frames: fingertip targets per frame (any iterable, consumed lazily); None marks an
                 invalid frame, which yields None and keeps the last solution as warm start.
             q0: warm start of the first frame, or None for a cold start.
-            predict: warm-start from a constant-velocity prediction ``2 q[k-1] - q[k-2]``
-                (clipped to the limits) instead of ``q[k-1]``: fewer steps on smooth motion.
+            predict: see :class:`WarmStart`.
 
         Yields:
             One :class:`Solution` (or None) per frame.
         """
-        prev = None if q0 is None else self.hand.vector(q0)
-        before = None
+        warm = WarmStart(self.hand, q0, predict)
         for targets in frames:
             if targets is None:
-                before = None  # no velocity across a gap
+                warm.gap()
                 yield None
                 continue
-            guess = prev
-            if predict and prev is not None and before is not None:
-                guess = self.hand.clip(2.0 * prev - before)
-            sol = self.solve(targets, guess)
-            before, prev = prev, sol.q_array
+            sol = self.solve(targets, warm.guess())
+            warm.update(sol.q_array)
             yield sol
 
     # -- helpers for subclasses ------------------------------------------------------------
@@ -182,3 +177,37 @@ def as_sequence(x: float | Mapping[str, float], keys: Sequence[str], what: str) 
                 raise UnknownNameError(what, k, keys)
         return {k: float(x[k]) for k in keys if k in x}
     return {k: float(x) for k in keys}
+
+
+class WarmStart:
+    """Warm starts for consecutive frames: the last solution, or a constant-velocity guess.
+
+    Args:
+        hand: the hand model (for its limits).
+        q0: the first guess, or None for a cold start.
+        predict: guess ``2 q[k-1] - q[k-2]`` (clipped to the limits) instead of ``q[k-1]``:
+            fewer steps on smooth noise-free motion, but on noisy glove data it extrapolates
+            the noise and can carry the thumb across to its other IK branch (measured in
+            the demo: thumb MCP RMSE 8.3 -> 12.6 deg), so it is off by default. A gap
+            (invalid frame) resets the velocity.
+    """
+
+    def __init__(self, hand: HandModel, q0=None, predict: bool = False):
+        self.hand = hand
+        self.predict = predict
+        self.prev = None if q0 is None else hand.vector(q0)
+        self.before = None
+
+    def guess(self) -> np.ndarray | None:
+        if self.predict and self.prev is not None and self.before is not None:
+            return self.hand.clip(2.0 * self.prev - self.before)
+        return self.prev
+
+    def update(self, q: np.ndarray) -> None:
+        self.before, self.prev = self.prev, q
+
+    def gap(self) -> None:
+        self.before = None
+
+    def reset(self) -> None:
+        self.prev = self.before = None

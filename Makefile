@@ -1,12 +1,12 @@
 # Two entry points for a fresh machine: `make demo` and `make test`.
 # Each creates .venv if it is missing, installs the project (and, for the tests, the system
-# packages they need), then runs.
+# packages they need, and the benchmark peers KDL and pink that the tests check), then runs.
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint format system-deps regen bench bench-quick clean
+.PHONY: demo test lint format system-deps regen clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -24,10 +24,13 @@ system-deps:
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
 	    gcc gcc-arm-none-eabi libnewlib-arm-none-eabi >/dev/null; }
 
+# bench-deps, bench, bench-quick (the peers KDL and pink, which the test suite also exercises)
+include benchmarks/bench.mk
+
 demo: $(STAMP)
 	$(BIN)/coupled-ik demo
 
-test: $(STAMP) system-deps
+test: $(STAMP) system-deps bench-deps
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/python -m pytest -q

@@ -1,0 +1,167 @@
+"""The ``coupled-ik`` command end to end on simulated recordings (real models and solvers)."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from coupled_ik.cli import main
+from coupled_ik.models.naming import GLOVE_JOINT_NAMES, HAND_JOINT_NAMES
+from coupled_ik.recordings import read_table, write_table
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rec") / "grasp.csv"
+    assert main(["simulate", "-o", str(path), "--motion", "grasp", "--noise-deg", "0.2"]) == 0
+    return path
+
+
+def test_simulate_writes_glove_columns_and_truth(recording):
+    t = read_table(recording)
+    assert set(GLOVE_JOINT_NAMES) <= set(t.names)
+    assert all(f"true_{j}" in t.names for j in HAND_JOINT_NAMES)
+    assert len(t) > 100 and np.all(np.diff(t.time) > 0)
+
+
+@pytest.mark.parametrize("solver", ["coupled", "dls"])
+def test_solve_end_to_end(recording, tmp_path, solver, capsys):
+    out = tmp_path / "out.csv"
+    rec = read_table(recording)
+    n = len(rec) if solver == "coupled" else 60
+    if solver == "dls":  # the KDL-style baseline is slow: a short excerpt
+        small = tmp_path / "small.csv"
+        write_table(small, {k: rec[k][:n] for k in rec.names})
+        recording = small
+    assert main(["solve", str(recording), "-o", str(out), "--solver", solver, "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    assert f"frames {n}" in text and "frames/s" in text
+    res = read_table(out)
+    assert len(res) == n
+    for col in (*HAND_JOINT_NAMES, "valid", "converged", "index_tip_error"):
+        assert col in res.names
+    assert res["valid"].all()
+    err = np.degrees(np.abs(res["index_middle_joint"] - res["true_index_middle_joint"]))
+    assert np.median(err) < 5.0
+    assert np.nanmax(res["index_tip_error"]) < 0.01  # metres
+
+
+def test_nan_frames_are_flagged_and_counted(recording, tmp_path, capsys):
+    rec = read_table(recording)
+    cols = {k: rec[k].copy() for k in rec.names if not k.startswith("true_")}
+    cols["index_f_joint"][[5, 17]] = np.nan
+    bad = tmp_path / "bad.csv"
+    write_table(bad, cols)
+    out = tmp_path / "out.csv"
+    assert main(["solve", str(bad), "-o", str(out), "--no-progress"]) == 0
+    assert "invalid 2" in capsys.readouterr().out
+    res = read_table(out)
+    assert list(np.flatnonzero(res["valid"] == 0)) == [5, 17]
+    assert np.isnan(res["index_middle_joint"][5]) and not np.isnan(res["index_middle_joint"][6])
+    # the policy option turns a bad frame into a failure, and nothing is written
+    out2 = tmp_path / "out2.csv"
+    assert main(["solve", str(bad), "-o", str(out2), "--on-invalid", "fail"]) == 2
+    assert "line 7" in capsys.readouterr().err
+    assert not out2.exists()
+
+
+def test_several_inputs_write_one_output_each(recording, tmp_path):
+    rec = read_table(recording)
+    paths = []
+    for i in range(2):
+        p = tmp_path / f"part{i}.csv"
+        write_table(p, {k: rec[k][i * 40 : (i + 1) * 40] for k in rec.names})
+        paths.append(str(p))
+    outdir = tmp_path / "solved"
+    assert main(["solve", *paths, "-o", str(outdir), "--no-progress"]) == 0
+    assert sorted(p.name for p in outdir.iterdir()) == ["part0_solved.csv", "part1_solved.csv"]
+
+
+def test_coupling_options(recording, tmp_path):
+    out = tmp_path / "o.csv"
+    rec = read_table(recording)
+    small = tmp_path / "s.csv"
+    write_table(small, {k: rec[k][:30] for k in rec.names})
+    assert (
+        main(
+            [
+                "solve",
+                str(small),
+                "-o",
+                str(out),
+                "--coupling-ratio",
+                "0.6",
+                "0.7",
+                "0.7",
+                "0.6",
+                "--coupling-sigma",
+                "10",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    assert main(["solve", str(small), "-o", str(out), "--no-coupling", "--no-progress"]) == 0
+    assert main(["solve", str(small), "-o", str(out), "--coupling-ratio", "1", "2"]) == 2
+
+
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ("", "empty"),
+        ("time,index_f_joint\n0,abc\n", "line 2"),
+        ("time,index_f_joint\n0,0.1\n0,0.2\n", "increasing"),
+        ("time,bogus\n0,1\n", "bogus"),
+        ("time,index_f_joint\n0,0.1\n", "index_split_joint"),  # a digit with columns missing
+    ],
+)
+def test_bad_recordings_exit_2_with_a_message(tmp_path, capsys, content, message):
+    bad = tmp_path / "bad.csv"
+    bad.write_text(content)
+    out = tmp_path / "out.csv"
+    assert main(["solve", str(bad), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "bad.csv" in err or message in err
+    assert message in err
+    assert "Traceback" not in err
+    assert not out.exists()
+
+
+def test_bad_profile_names_the_key(recording, tmp_path, capsys):
+    prof = tmp_path / "hand.yaml"
+    prof.write_text("digits:\n  index:\n    proximal: -0.04\n")
+    assert main(["solve", str(recording), "-o", str(tmp_path / "o.csv"), "--hand", str(prof)]) == 2
+    err = capsys.readouterr().err
+    assert "hand.yaml" in err and "digits.index.proximal" in err
+
+
+def test_refuses_to_overwrite_the_input(recording, capsys):
+    assert main(["solve", str(recording), "-o", str(recording)]) == 2
+    assert "overwrite" in capsys.readouterr().err
+
+
+def test_console_script_runs_and_demo_prints_the_error_table(tmp_path):
+    exe = [sys.executable, "-m", "coupled_ik.cli"]
+    r = subprocess.run([*exe, "--help"], capture_output=True, text=True, check=True)
+    assert "solve" in r.stdout and "simulate" in r.stdout
+    r = subprocess.run(
+        [*exe, "demo", "--out", str(tmp_path / "demo"), "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "joint-angle RMSE against ground truth (degrees)" in r.stdout
+    rows = {
+        line.split()[0]: line.split()[1:]
+        for line in r.stdout.splitlines()
+        if line.startswith(("PIP", "DIP"))
+    }
+    coupled, dls, _analytic, regression = (float(x) for x in rows["PIP"])
+    assert coupled < regression  # the vendor's regression cannot follow decoupled postures
+    assert math.isfinite(dls)
+    assert (tmp_path / "demo" / "solved_coupled.csv").exists()

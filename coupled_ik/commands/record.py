@@ -1,0 +1,186 @@
+"""``coupled-ik record``: a glove to a recording file, raw counts and calibrated angles.
+
+The file is a recording as ``coupled-ik solve`` reads it (``coupled_ik.recordings``):
+
+- ``time``: when each sample was measured [s], on the host's monotonic clock (the board's
+  clock mapped onto it by the driver), relative to the first sample;
+- ``raw_<glove joint>``: the board's counts, as received;
+- ``<glove joint>``: angles [rad]: the raw channels converted by ``--sensors``, and the
+  vendor's joints from ``--udp-vendor``;
+- ``valid``: 0 for a sample that must not be used as is (a value outside the calibrated
+  range, NaN, stale vendor data, a channel map that does not match).
+
+Samples are kept in memory (8 bytes per value: about 0.6 MB per minute at 500 Hz with 20
+columns) and written once at the end, atomically: Ctrl-C (or SIGTERM) stops the recording
+and writes everything received; a second Ctrl-C aborts without writing, and a crash never
+leaves a truncated file under the output name. Device faults (an unplugged board, a silent
+one, corrupt frames) are reported on stderr, counted, and the driver reconnects with
+back-off; frames lost meanwhile are counted from the sequence numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from array import array
+from pathlib import Path
+
+from coupled_ik.commands import common, live
+from coupled_ik.errors import CoupledIKError, DeviceError
+
+READ_TIMEOUT = 0.1  # s: how often the loop checks Ctrl-C, the duration and the status line
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        required=True,
+        metavar="REC",
+        help="the recording to write (.csv, or .parquet for long ones)",
+    )
+    live.add_source_arguments(p)
+
+
+class RecordingTable:
+    """Columns grown sample by sample; a channel that appears late is NaN before.
+
+    ``time`` is kept strictly increasing, as recordings require: a sample whose mapped
+    time does not advance past the previous one (the driver's clock mapping improved its
+    estimate by more than a frame period) is placed 1 us after it, and counted.
+    """
+
+    MIN_STEP = 1e-6  # s
+
+    def __init__(self):
+        self.time = array("d")
+        self.valid = array("b")
+        self.raw: dict[str, array] = {}
+        self.angles: dict[str, array] = {}
+        self.t0: float | None = None
+        self.time_adjusted = 0
+        self.invalid = 0
+        self.invalid_reasons: dict[str, int] = {}
+
+    def __len__(self) -> int:
+        return len(self.time)
+
+    def _put(self, columns: dict[str, array], values: dict[str, float], n: int) -> None:
+        for name, v in values.items():
+            col = columns.get(name)
+            if col is None:
+                col = columns[name] = array("d", [math.nan]) * n
+            col.append(v)
+        for col in columns.values():
+            if len(col) == n:
+                col.append(math.nan)
+
+    def add(self, sample_time: float, converted: live.Converted) -> None:
+        n = len(self.time)
+        if self.t0 is None:
+            self.t0 = sample_time
+        t = sample_time - self.t0
+        if n and t < self.time[-1] + self.MIN_STEP:
+            t = self.time[-1] + self.MIN_STEP
+            self.time_adjusted += 1
+        self._put(self.raw, converted.raw, n)
+        self._put(self.angles, converted.angles, n)
+        self.time.append(t)
+        self.valid.append(1 if converted.ok else 0)
+        if not converted.ok:
+            self.invalid += 1
+            reason = converted.reason or "invalid"
+            self.invalid_reasons[reason] = self.invalid_reasons.get(reason, 0) + 1
+
+    def columns(self) -> dict:
+        """``time``, raw columns, angle columns (glove joint order), ``valid``."""
+        import numpy as np
+
+        from coupled_ik.models.naming import GLOVE_JOINT_NAMES
+        from coupled_ik.recordings import TIME_COLUMN, VALID_COLUMN, raw_column
+
+        cols: dict[str, np.ndarray] = {TIME_COLUMN: np.frombuffer(self.time, dtype=float)}
+        for joint in GLOVE_JOINT_NAMES:
+            if joint in self.raw:
+                cols[raw_column(joint)] = np.frombuffer(self.raw[joint], dtype=float)
+        for joint in GLOVE_JOINT_NAMES:
+            if joint in self.angles:
+                cols[joint] = np.frombuffer(self.angles[joint], dtype=float)
+        cols[VALID_COLUMN] = np.frombuffer(self.valid, dtype=np.int8)
+        return cols
+
+
+def _status_text(table: RecordingTable, meter: live.RateMeter, source) -> str:
+    stats = source.stats
+    state = "" if live.source_connected(source) else " [disconnected, retrying]"
+    return (
+        f"{len(table)} samples, {meter.recent():.0f} Hz, invalid {table.invalid}, "
+        f"{live.device_counts(stats)}{state}"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    live.check_source_arguments(args)
+    output = live.check_output_path(args.output)
+    sensors = common.load_sensors(args.sensors)
+    converter = live.SampleConverter(sensors)
+    source = live.make_source(args, sensors)
+    status = live.StatusLine("record", args.status_interval)
+    table = RecordingTable()
+    failure: CoupledIKError | None = None
+    with live.logs_to(status), live.stop_on_signals() as stop:
+        source.open()  # DeviceError: exit 2, nothing written
+        status.message(f"recording {args.port} -> {output} (Ctrl-C to stop)")
+        meter = live.RateMeter()
+        t_end = None if args.duration is None else meter.start + args.duration
+        try:
+            while not stop.requested:
+                now = time.monotonic()
+                if t_end is not None and now >= t_end:
+                    break
+                wait = live.read_timeout(READ_TIMEOUT, t_end, now)
+                sample = source.read(wait)
+                if sample is not None:
+                    table.add(sample.time, converter.convert(sample))
+                    meter.add()
+                elif source.at_end:
+                    break
+                if status.due():
+                    status.show(_status_text(table, meter, source))
+        except DeviceError as exc:  # the device stayed away beyond --give-up
+            failure = exc
+        finally:
+            elapsed = time.monotonic() - meter.start
+            stats = source.stats
+            source.close()
+            status.close()
+    if stop.requested:
+        status.message(f"stopped ({stop.signal_name}); writing {len(table)} samples")
+    if len(table) == 0:
+        raise failure or DeviceError(
+            f"{args.port}: no sample received in {elapsed:.1f} s; nothing written"
+        )
+    from coupled_ik.recordings import write_table
+
+    write_table(output, table.columns())
+    print(f"{args.port} -> {output}")
+    span = float(table.time[-1]) if len(table) > 1 else 0.0
+    rate = (len(table) - 1) / span if span > 0 else math.nan
+    print(
+        f"  {len(table)} samples in {elapsed:.2f} s ({rate:.1f} Hz by the timestamps), "
+        f"invalid {table.invalid}"
+    )
+    print(f"  device: {live.device_counts(stats)}")
+    if table.invalid_reasons:
+        print(f"  invalid samples by reason: {live.count_reasons(table.invalid_reasons)}")
+    if sensors is None and table.raw:
+        print("  raw columns only: give --sensors FILE to add calibrated angles (rad)")
+    if table.time_adjusted:
+        print(f"  timestamps moved forward to keep time increasing: {table.time_adjusted}")
+    sys.stdout.flush()
+    if failure is not None:
+        raise failure
+    return 0

@@ -1,0 +1,411 @@
+"""``coupled-ik stream``: live solve from a glove, hand joint angles out over UDP.
+
+Per sample: driver -> sensor calibration (raw counts to rad) -> glove FK -> alignment ->
+IK (:meth:`coupled_ik.pipeline.Pipeline.stream`, warm-started from the previous frame) ->
+one ``hand_joints`` datagram (``docs/udp.md``) to ``--udp`` (default 127.0.0.1:9870).
+
+When the solver is slower than the glove, the newest sample is solved and the older ones
+waiting are skipped (counted), so the latency stays bounded; ``--every-frame`` solves every
+sample instead (the backlog then grows). An invalid sample (out of the calibrated range,
+NaN, stale vendor data) is not solved: the last posture is sent again with
+``"valid": false``, so clients see that the stream is alive.
+
+Datagram ``quality`` keys: ``converged`` (bool), ``iterations``, ``tip_position_error_m``
+({digit: m}), ``latency_s`` (from the sample's arrival on the host to the solve's end) and
+``reason`` (why a datagram is invalid).
+
+Latency is measured per published sample from its arrival on the host
+(``sample.received_time``: the driver read its bytes) to the return of the datagram's
+``sendto``; the summary gives p50, p99 and max, and the achieved rate.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from array import array
+from pathlib import Path
+
+from coupled_ik.commands import common, live
+from coupled_ik.errors import CoupledIKError, DeviceError
+
+READ_TIMEOUT = 0.1  # s: how often the loop checks Ctrl-C, the duration and the status line
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--udp",
+        default="127.0.0.1:9870",
+        metavar="HOST:PORT",
+        help="where to send the hand_joints datagrams (default: 127.0.0.1:9870)",
+    )
+    p.add_argument("--no-udp", action="store_true", help="do not publish (solve only)")
+    p.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        metavar="OUT",
+        help="also write the solved frames (.csv or .parquet), as `solve` does, with the "
+        "latency of each",
+    )
+    p.add_argument(
+        "--every-frame",
+        action="store_true",
+        help="solve every sample even when behind (default: solve the newest, skip older)",
+    )
+    p.add_argument(
+        "--summary-json",
+        type=Path,
+        metavar="FILE",
+        help="write the final counts, rates and latencies as JSON (for scripts)",
+    )
+    live.add_source_arguments(p)
+    common.add_model_arguments(p)
+    common.add_solver_arguments(p)
+
+
+class LatencyLog:
+    """Per published sample: latency [s] (kept for the percentiles)."""
+
+    def __init__(self):
+        self.values = array("d")
+        self._window_start = 0
+
+    def add(self, latency: float) -> None:
+        self.values.append(latency)
+
+    def window(self) -> tuple[float, float]:
+        """p50, p99 [s] since the previous call."""
+        part = self.values[self._window_start :]
+        self._window_start = len(self.values)
+        return live.percentile(part, 50), live.percentile(part, 99)
+
+    def summary(self) -> dict[str, float]:
+        v = self.values
+        return {
+            "p50_s": live.percentile(v, 50),
+            "p90_s": live.percentile(v, 90),
+            "p99_s": live.percentile(v, 99),
+            "max_s": max(v) if len(v) else math.nan,
+        }
+
+
+class SolvedTable:
+    """Output columns of the solved frames, as ``solve`` writes them."""
+
+    def __init__(self, joint_names, digits):
+        self.joint_names = tuple(joint_names)
+        self.digits = tuple(digits)
+        self.time = array("d")
+        self.q = {n: array("d") for n in self.joint_names}
+        self.valid = array("b")
+        self.converged = array("b")
+        self.iterations = array("l")
+        self.tip = {d: array("d") for d in self.digits}
+        self.latency = array("d")
+
+    def add(self, t, q, valid, converged, iterations, tip, latency) -> None:
+        self.time.append(t)
+        for n, v in zip(self.joint_names, q):
+            self.q[n].append(v)
+        self.valid.append(1 if valid else 0)
+        self.converged.append(1 if converged else 0)
+        self.iterations.append(int(iterations))
+        for d in self.digits:
+            self.tip[d].append(tip.get(d, math.nan) if tip else math.nan)
+        self.latency.append(latency)
+
+    def __len__(self) -> int:
+        return len(self.time)
+
+    def columns(self) -> dict:
+        import numpy as np
+
+        from coupled_ik.recordings import TIME_COLUMN, VALID_COLUMN, tip_error_column
+
+        cols = {TIME_COLUMN: np.asarray(self.time, dtype=float)}
+        for n in self.joint_names:
+            cols[n] = np.asarray(self.q[n], dtype=float)
+        cols[VALID_COLUMN] = np.asarray(self.valid, dtype=np.int8)
+        cols["converged"] = np.asarray(self.converged, dtype=np.int8)
+        cols["iterations"] = np.asarray(self.iterations, dtype=np.int64)
+        for d in self.digits:
+            cols[tip_error_column(d)] = np.asarray(self.tip[d], dtype=float)
+        cols["latency"] = np.asarray(self.latency, dtype=float)
+        return cols
+
+
+class LiveSolver:
+    """The per-sample work of ``stream``: convert, solve, publish, log.
+
+    Args:
+        pipeline: the estimation chain.
+        converter: raw counts -> rad.
+        publisher: a :class:`~coupled_ik.drivers.network.UdpPublisher`, or None.
+    """
+
+    def __init__(self, pipeline, converter: live.SampleConverter, publisher=None):
+        import numpy as np
+
+        self.pipeline = pipeline
+        self.converter = converter
+        self.publisher = publisher
+        self.joint_names = tuple(pipeline.hand.joint_names)
+        self.frames = None  # FrameStream, once the digits are known
+        self.digits: tuple[str, ...] = ()
+        self.required: frozenset[str] = frozenset()
+        self.last_q = np.full(len(self.joint_names), np.nan)
+        self.latency = LatencyLog()
+        self.solved = 0
+        self.converged = 0
+        self.invalid = 0
+        self.invalid_reasons: dict[str, int] = {}
+        self.tip_error_sum = 0.0
+        self.tip_error_n = 0
+        self.table: SolvedTable | None = None
+        self.t0: float | None = None
+
+    def _start(self, angles) -> None:
+        from coupled_ik.models import naming
+
+        try:
+            self.digits = self.pipeline.digits_in(angles)
+        except CoupledIKError as exc:
+            raise CoupledIKError(
+                f"the source gives the glove joints {', '.join(sorted(angles)) or '(none)'}: "
+                f"{exc}. A digit needs its split, bend, f and t joints (the thumb also "
+                "rotate): the vendor's S, B and R come from a bridge, add --udp-vendor "
+                "HOST:PORT"
+            ) from None
+        self.required = frozenset(
+            naming.glove_joint(d, k) for d in self.digits for k in naming.glove_joint_kinds(d)
+        )
+        self.frames = self.pipeline.stream(self.digits)
+        self.table = SolvedTable(self.joint_names, self.digits)
+
+    def _reject(self, reason: str) -> None:
+        self.invalid += 1
+        self.invalid_reasons[reason] = self.invalid_reasons.get(reason, 0) + 1
+        if self.frames is not None:
+            self.frames.gap()
+
+    def handle(self, sample) -> None:
+        """Solve one sample and publish the result."""
+        c = self.converter.convert(sample)
+        sol = None
+        reason = c.reason
+        if c.raw and not self.converter.maps:
+            raise CoupledIKError(
+                "the source sends raw counts: give a sensor calibration with --sensors FILE "
+                "(calibration/emulator_sensors.yaml for the emulator)"
+            )
+        if c.ok and self.frames is None:
+            self._start(c.angles)
+        if c.ok:
+            missing = self.required.difference(c.angles)
+            if missing:
+                reason = f"missing glove joints ({', '.join(sorted(missing))})"
+            else:
+                sol = self.frames.step(c.angles)
+        if sol is None:
+            self._reject(reason or "invalid")
+            q, quality = self.last_q, {"reason": reason}
+        else:
+            q = self.last_q = sol.q_array
+            self.solved += 1
+            self.converged += bool(sol.converged)
+            for e in sol.tip_position_error.values():
+                self.tip_error_sum += e
+                self.tip_error_n += 1
+            quality = {
+                "converged": bool(sol.converged),
+                "iterations": int(sol.iterations),
+                "tip_position_error_m": sol.tip_position_error,
+            }
+        received = sample.received_time if sample.received_time is not None else sample.time
+        quality["latency_s"] = time.monotonic() - received
+        if self.publisher is not None:
+            self.publisher.publish(
+                sample.time, dict(zip(self.joint_names, q.tolist())), valid=sol is not None,
+                quality=quality,
+            )  # fmt: skip
+        latency = time.monotonic() - received
+        self.latency.add(latency)
+        if self.table is not None:
+            if self.t0 is None:
+                self.t0 = sample.time
+            self.table.add(
+                sample.time - self.t0,
+                q.tolist(),
+                sol is not None,
+                sol is not None and sol.converged,
+                sol.iterations if sol is not None else 0,
+                sol.tip_position_error if sol is not None else None,
+                latency,
+            )
+
+
+def _strictly_increasing(cols) -> None:
+    """Solved frames keep their sample times; nudge equal or decreasing ones by 1 us."""
+    t = cols["time"]
+    for i in range(1, len(t)):
+        if t[i] <= t[i - 1]:
+            t[i] = t[i - 1] + 1e-6
+
+
+def _status_text(ls: LiveSolver, received: live.RateMeter, published: int, source) -> str:
+    p50, p99 = ls.latency.window()
+    state = "" if live.source_connected(source) else " [disconnected, retrying]"
+    return (
+        f"{received.recent():.0f} Hz in, {ls.solved} solved, {published} published, "
+        f"invalid {ls.invalid}, latency p50 {p50 * 1e3:.2f} ms p99 {p99 * 1e3:.2f} ms, "
+        f"{live.device_counts(source.stats)}{state}"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from coupled_ik.drivers.network import UdpPublisher
+    from coupled_ik.pipeline import Pipeline
+
+    live.check_source_arguments(args)
+    output = None if args.output is None else live.check_output_path(args.output)
+    if args.summary_json is not None:
+        live.check_output_path(args.summary_json.with_suffix(".csv"), "--summary-json")
+    udp = None if args.no_udp else live.parse_host_port(args.udp, "--udp")
+    sensors = common.load_sensors(args.sensors)
+    hand = common.load_hand(args)
+    glove = common.load_glove(args, hand.side)
+    pipeline = Pipeline(
+        hand, glove, common.make_solver(args, hand), common.load_alignment(args, hand.side),
+        sensors,
+    )  # fmt: skip
+    source = live.make_source(args, sensors)
+    publisher = None
+    if udp is not None:
+        publisher = UdpPublisher(udp[0], udp[1], side=hand.side)
+        publisher.open()
+    ls = LiveSolver(pipeline, live.SampleConverter(sensors), publisher)
+    status = live.StatusLine("stream", args.status_interval)
+    failure: CoupledIKError | None = None
+    received = None
+    skipped = 0
+    try:
+        with live.logs_to(status), live.stop_on_signals() as stop:
+            source.open()
+            target = "" if udp is None else f" -> udp {udp[0]}:{udp[1]}"
+            status.message(f"streaming {args.port}{target} (Ctrl-C to stop)")
+            received = live.RateMeter()
+            t_end = None if args.duration is None else received.start + args.duration
+            try:
+                while not stop.requested:
+                    now = time.monotonic()
+                    if t_end is not None and now >= t_end:
+                        break
+                    wait = live.read_timeout(READ_TIMEOUT, t_end, now)
+                    if args.every_frame:
+                        sample = source.read(wait)
+                        batch = [] if sample is None else [sample]
+                    else:
+                        batch = source.read_all(wait)
+                    if batch:
+                        received.add(len(batch))
+                        skipped += len(batch) - 1
+                        ls.handle(batch[-1])
+                    elif source.at_end:
+                        break
+                    if status.due():
+                        sent = publisher.stats.sent if publisher else 0
+                        status.show(_status_text(ls, received, sent, source))
+            except DeviceError as exc:
+                failure = exc
+            finally:
+                elapsed = time.monotonic() - received.start
+                stats = source.stats
+                source.close()
+                status.close()
+        if stop.requested:
+            status.message(f"stopped ({stop.signal_name})")
+    finally:
+        if publisher is not None:
+            publisher.close()
+
+    if output is not None and ls.table is not None and len(ls.table):
+        from coupled_ik.recordings import write_table
+
+        cols = ls.table.columns()
+        _strictly_increasing(cols)
+        write_table(output, cols)
+    summary = {
+        "port": args.port,
+        "solver": pipeline.solver.name,
+        "duration_s": elapsed,
+        "received": received.count,
+        "solved": ls.solved,
+        "skipped": skipped,
+        "invalid": ls.invalid,
+        "invalid_reasons": ls.invalid_reasons,
+        "converged": ls.converged,
+        "received_rate_hz": received.count / elapsed if elapsed > 0 else math.nan,
+        "solved_rate_hz": ls.solved / elapsed if elapsed > 0 else math.nan,
+        "mean_tip_error_m": ls.tip_error_sum / ls.tip_error_n if ls.tip_error_n else math.nan,
+        "latency": ls.latency.summary(),
+        "published": publisher.stats.sent if publisher else 0,
+        "send_errors": publisher.stats.send_errors if publisher else 0,
+        "device": stats.as_dict(),
+        "digits": list(ls.digits),
+        "output": None if output is None else str(output),
+    }
+    _print_summary(summary, udp, output, ls)
+    if args.summary_json is not None:
+        from coupled_ik.recordings import atomic_open
+
+        with atomic_open(args.summary_json, "w") as f:
+            json.dump(_jsonable(summary), f, indent=2)
+            f.write("\n")
+    if failure is not None:
+        raise failure
+    if received.count == 0:
+        raise DeviceError(f"{args.port}: no sample received in {elapsed:.1f} s")
+    return 0
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def _print_summary(s: dict, udp, output, ls: LiveSolver) -> None:
+    lat = s["latency"]
+    written = output is not None and ls.table is not None and len(ls.table) > 0
+    where = f"udp {udp[0]}:{udp[1]}" if udp else "(no udp)"
+    print(f"{s['port']} -> {where}" + (f", {output}" if written else ""))
+    print(
+        f"  {s['received']} samples in {s['duration_s']:.2f} s ({s['received_rate_hz']:.1f} "
+        f"Hz); solved {s['solved']} ({s['solved_rate_hz']:.1f} Hz), skipped {s['skipped']} "
+        f"(behind: the newest was solved), invalid {s['invalid']}"
+    )
+    if s["invalid_reasons"]:
+        print(f"  invalid samples by reason: {live.count_reasons(s['invalid_reasons'])}")
+    print(
+        f"  latency (sample received -> datagram sent): p50 {lat['p50_s'] * 1e3:.2f} ms, "
+        f"p99 {lat['p99_s'] * 1e3:.2f} ms, max {lat['max_s'] * 1e3:.2f} ms"
+    )
+    print(
+        f"  {s['solver']} solver: converged {s['converged']}/{s['solved']}, mean fingertip "
+        f"error {s['mean_tip_error_m'] * 1e3:.2f} mm; digits {', '.join(s['digits']) or '-'}"
+    )
+    d = s["device"]
+    print(
+        f"  device: lost {d['dropped']}, corrupt {d['corrupt']}, disconnects "
+        f"{d['disconnects']}, reconnects {d['reconnects']}, silences {d['silences']}, "
+        f"stale vendor data {d['stale']}"
+    )
+    if udp:
+        print(f"  udp: {s['published']} datagrams sent, send errors {s['send_errors']}")
+    sys.stdout.flush()

@@ -19,7 +19,8 @@ motions follow ``shared/reference/hand_data.md``:
 Transitions are minimum-jerk between key postures, so every frame lies between key postures
 and so within the limits; physiological tremor (:class:`Tremor`, 8-12 Hz) is optional and
 clipped to the limits. :func:`simulate_recording` turns a motion into a glove recording
-through the glove's own IK (:meth:`GloveModel.follow`) with optional sensor noise and bias.
+through the glove's own IK (:meth:`GloveModel.follow`) with optional sensor noise and bias,
+and a glove that slips on the hand (:func:`slipping_alignment`).
 Randomness always comes from a seeded ``numpy.random.Generator`` (``seed`` arguments).
 """
 
@@ -660,7 +661,9 @@ def simulate_recording(
     Args:
         hand: the hand the motion is for (its joint order and fingertip frames).
         glove: the glove worn.
-        T_palm_glove: pose of ``glove_base`` in ``palm_link`` (4x4, m).
+        T_palm_glove: pose of ``glove_base`` in ``palm_link`` (4x4, m), or one per frame
+            (N x 4 x 4) for a glove that slips during the motion (see
+            :func:`slipping_alignment`).
         motion: the hand motion.
         noise: sensor noise standard deviation (rad), one for all joints or per glove joint.
         bias: constant sensor offset (rad), one for all or per glove joint.
@@ -674,13 +677,19 @@ def simulate_recording(
     if motion.joint_names != hand.joint_names:
         raise CoupledIKError("simulate_recording: the motion was made for another joint order")
     rng = np.random.default_rng(seed)
-    T_glove_palm = inv_T(np.asarray(T_palm_glove, dtype=float))
     n = len(motion)
+    X = np.asarray(T_palm_glove, dtype=float)
+    if X.shape not in ((4, 4), (n, 4, 4)):
+        raise CoupledIKError(
+            f"simulate_recording: T_palm_glove must be 4x4 or ({n}, 4, 4), got {X.shape}"
+        )
+    T_glove_palm = np.linalg.inv(X) if X.ndim == 3 else inv_T(X)
     tips = {d: np.empty((n, 4, 4)) for d in glove.digits if d in DIGITS}
     for k, q in enumerate(motion.q):
         frames = hand.fingertip_frames(q)
+        T_gp = T_glove_palm[k] if X.ndim == 3 else T_glove_palm
         for d in tips:
-            tips[d][k] = T_glove_palm @ frames[d]
+            tips[d][k] = T_gp @ frames[d]
     result = glove.follow(tips)
     columns: dict[str, np.ndarray] = {"time": np.asarray(motion.time, dtype=float).copy()}
     for j in glove.joint_names:
@@ -693,6 +702,40 @@ def simulate_recording(
         columns[f"true_{j}"] = motion.q[:, i].astype(float).copy()
     columns["valid"] = np.asarray(result.valid, dtype=float).reshape(n).copy()
     return columns
+
+
+def slipping_alignment(
+    T_palm_glove: np.ndarray,
+    time: np.ndarray,
+    translation_m: Sequence[float] = (0.0, 0.0, 0.0),
+    rotation_rad: Sequence[float] = (0.0, 0.0, 0.0),
+    start: float | None = None,
+    end: float | None = None,
+) -> np.ndarray:
+    """A glove that slips on the hand: ``T_palm_glove`` per frame, drifting linearly.
+
+    Between ``start`` and ``end`` (s; default the first and last time stamp) the glove base
+    moves by ``translation_m`` (m, palm axes) and turns by the rotation vector
+    ``rotation_rad`` (rad, palm axes, about the glove base origin), at a constant rate; it
+    stays put before and after. Pass the result to :func:`simulate_recording`.
+
+    Returns:
+        (N, 4, 4) poses of ``glove_base`` in ``palm_link``.
+    """
+    from scipy.spatial.transform import Rotation
+
+    X0 = np.asarray(T_palm_glove, dtype=float)
+    t = np.asarray(time, dtype=float)
+    t0 = float(t[0]) if start is None else float(start)
+    t1 = float(t[-1]) if end is None else float(end)
+    if not t1 > t0:
+        raise CoupledIKError("slipping_alignment: need end > start")
+    a = np.clip((t - t0) / (t1 - t0), 0.0, 1.0)
+    out = np.tile(X0, (len(t), 1, 1))
+    R = Rotation.from_rotvec(a[:, None] * np.asarray(rotation_rad, dtype=float)).as_matrix()
+    out[:, :3, :3] = R @ X0[:3, :3]
+    out[:, :3, 3] = X0[:3, 3] + a[:, None] * np.asarray(translation_m, dtype=float)
+    return out
 
 
 def _per_joint(value: float | Mapping[str, float], joint: str, what: str) -> float:

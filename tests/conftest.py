@@ -1,5 +1,8 @@
 from __future__ import annotations
 
+import shutil
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -31,3 +34,13 @@ def sample_unique_postures(hand: HandModel, n: int, seed: int = 0) -> np.ndarray
         if name.endswith("_middle_joint"):
             lo[i] = max(lo[i], np.radians(10 if name.startswith("thumb") else 5))
     return rng.uniform(lo, hi, size=(n, len(hand.joint_names)))
+
+
+@pytest.fixture(scope="session")
+def emulator_exe(tmp_path_factory) -> Path:
+    """firmware/emulator built once per session (see tests/helpers.py)."""
+    if shutil.which("make") is None or shutil.which("gcc") is None:
+        pytest.skip("needs make and gcc to build firmware/emulator")
+    from helpers import build_emulator
+
+    return build_emulator(tmp_path_factory.mktemp("firmware-build"))

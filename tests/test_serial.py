@@ -8,15 +8,13 @@ from __future__ import annotations
 
 import logging
 import re
-import select
-import shutil
 import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
+from helpers import Emulator
 
 from coupled_ik.drivers.serial import SerialSource
 from coupled_ik.errors import DeviceError
@@ -24,48 +22,6 @@ from coupled_ik.errors import DeviceError
 FIRMWARE = Path(__file__).resolve().parents[1] / "firmware"
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals are POSIX")
-
-
-@pytest.fixture(scope="module")
-def emulator_exe(tmp_path_factory) -> Path:
-    if shutil.which("make") is None or shutil.which("gcc") is None:
-        pytest.skip("needs make and gcc to build firmware/emulator")
-    build = tmp_path_factory.mktemp("firmware-build")
-    r = subprocess.run(
-        ["make", "-C", str(FIRMWARE), f"BUILD={build}", f"PYTHON={sys.executable}", "emulator"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert r.returncode == 0, r.stdout + r.stderr
-    return build / "glove_emulator"
-
-
-class Emulator:
-    """The emulator as a subprocess; ``path`` is what it printed first."""
-
-    def __init__(self, exe: Path, *args: str):
-        self.proc = subprocess.Popen(
-            [str(exe), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-        )
-        ready, _, _ = select.select([self.proc.stdout], [], [], 10.0)
-        assert ready, "emulator did not start"
-        self.path = self.proc.stdout.readline().strip()
-        assert self.path, self.proc.stderr.read()
-        self.stderr = ""
-
-    def stop(self, sig: int = signal.SIGTERM) -> dict[str, int]:
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-        _, self.stderr = self.proc.communicate(timeout=10)
-        lines = [ln for ln in self.stderr.splitlines() if "produced=" in ln]
-        return {k: int(v) for k, v in re.findall(r"(\w+)=(-?\d+)", lines[-1])} if lines else {}
-
-    def __enter__(self) -> Emulator:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
 
 
 def ramp(sequence: int) -> list[int]:

@@ -4,13 +4,10 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 import socket
 import subprocess
-import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -320,22 +317,6 @@ def test_merge_with_silent_secondary_and_channel_conflict():
     assert merged.read(0.0) is None
     with pytest.raises(ValueError, match="differ"):
         MergedSource(primary, ListSource("a", []))
-
-
-@pytest.fixture(scope="module")
-def emulator_exe(tmp_path_factory) -> Path:
-    firmware = Path(__file__).resolve().parents[1] / "firmware"
-    if shutil.which("make") is None or shutil.which("gcc") is None:
-        pytest.skip("needs make and gcc to build firmware/emulator")
-    build = tmp_path_factory.mktemp("firmware-build")
-    r = subprocess.run(
-        ["make", "-C", str(firmware), f"BUILD={build}", f"PYTHON={sys.executable}", "emulator"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert r.returncode == 0, r.stdout + r.stderr
-    return build / "glove_emulator"
 
 
 def test_board_and_vendor_bridge_merged_live(emulator_exe):

@@ -1,0 +1,327 @@
+"""``coupled-ik record`` and ``coupled-ik stream`` end to end: the real CLI in a subprocess,
+the C emulator on a real pseudo-terminal, UDP on 127.0.0.1.
+
+Assertions are on counts and values (the emulator's ramp, a posture solved offline), with
+generous time limits, so a loaded machine makes the tests slower, not flaky.
+"""
+
+from __future__ import annotations
+
+import json
+import select
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from helpers import Emulator
+
+from coupled_ik.calibration.sensors import SensorCalibration
+from coupled_ik.drivers.network import decode_hand_datagram, encode_glove_datagram
+from coupled_ik.drivers.protocol import DEFAULT_CHANNEL_MAP, channel_joint_name
+from coupled_ik.models.naming import HAND_JOINT_NAMES
+from coupled_ik.recordings import raw_column, read_recording, read_table, write_table
+
+ROOT = Path(__file__).resolve().parents[1]
+SENSORS = ROOT / "calibration" / "emulator_sensors.yaml"
+CHANNELS = [channel_joint_name(c) for c in DEFAULT_CHANNEL_MAP]
+
+pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals are POSIX")
+
+
+def cli(*args: str) -> list[str]:
+    return [sys.executable, "-m", "coupled_ik.cli", *args]
+
+
+def run_cli(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
+    return subprocess.run(cli(*args), capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+
+
+def summary_count(stdout: str) -> int:
+    """The sample count of a record summary ("  N samples in ...")."""
+    line = next(ln for ln in stdout.splitlines() if " samples in " in ln)
+    return int(line.split()[0])
+
+
+def assert_ramp(rec, lost: int = 0) -> None:
+    """Raw columns are the emulator's ramp: channel c = (sequence + 100 c) mod 4096, and
+    consecutive rows are consecutive frames (or gaps adding up to ``lost``)."""
+    raw = np.column_stack([rec[raw_column(j)] for j in CHANNELS])
+    assert np.all(raw == np.rint(raw))
+    offsets = (raw - raw[:, :1]) % 4096
+    assert np.all(offsets == 100 * np.arange(10)), "channels are not the ramp"
+    steps = np.diff(raw[:, 0]) % 4096
+    if lost == 0:
+        assert np.all(steps == 1), f"frames missing at rows {np.flatnonzero(steps != 1)}"
+    else:
+        assert np.all(steps >= 1) and int(np.sum(steps - 1)) == lost
+
+
+@pytest.fixture(scope="module")
+def sensors() -> SensorCalibration:
+    return SensorCalibration.from_yaml(SENSORS)
+
+
+# ---------------------------------------------------------------------------------------------
+# record
+
+
+def test_record_writes_raw_and_calibrated_columns(emulator_exe, tmp_path, sensors):
+    out = tmp_path / "rec.csv"
+    rate = 500
+    with Emulator(emulator_exe, "--rate", "0", "--waveform", "ramp") as emu:
+        r = run_cli("record", "--port", emu.path, "-o", str(out), "--sensors", str(SENSORS),
+                    "--rate", str(rate), "--duration", "1.5",
+                    "--status-interval", "0.3")  # fmt: skip
+        emu_stats = emu.stop()
+    assert r.returncode == 0, r.stderr
+    rec = read_recording(out)  # the recordings schema, as `solve` reads it
+    n = summary_count(r.stdout)
+    assert len(rec) == n > 0.5 * 1.5 * rate
+    assert n <= emu_stats["produced"]
+    assert rec.raw_joint_names == tuple(CHANNELS) and rec.glove_joint_names == tuple(CHANNELS)
+    assert_ramp(rec)
+    for j in CHANNELS:  # calibrated columns: the sensor map of the raw column, in rad
+        np.testing.assert_allclose(rec[j], sensors.maps[j](rec[raw_column(j)]), atol=1e-12)
+    assert np.all(rec["valid"] == 1)
+    dt = np.diff(rec.time)
+    assert rec.time[0] == 0 and np.all(dt > 0)
+    assert abs(np.median(dt) - 1 / rate) < 0.2 / rate
+    assert "lost 0, corrupt 0" in r.stdout
+    status = [ln for ln in r.stderr.splitlines() if ln.startswith("record: ") and " Hz" in ln]
+    assert status, r.stderr  # the live status line (not a terminal: one line per interval)
+    assert "Traceback" not in r.stderr
+
+
+def test_ctrl_c_stops_cleanly_and_keeps_every_sample(emulator_exe, tmp_path):
+    out = tmp_path / "rec.csv"
+    with Emulator(emulator_exe, "--rate", "0", "--waveform", "ramp") as emu:
+        proc = subprocess.Popen(
+            cli("record", "--port", emu.path, "-o", str(out), "--rate", "1000"),
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+        )  # fmt: skip
+        try:
+            # wait until it records, then let it run a little
+            ready, _, _ = select.select([proc.stderr], [], [], 30.0)
+            assert ready and "recording" in proc.stderr.readline()
+            time.sleep(1.0)
+            assert not out.exists()  # nothing under the output name before the end
+            proc.send_signal(signal.SIGINT)
+            stdout, stderr = proc.communicate(timeout=30)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    assert proc.returncode == 0, stderr
+    assert "stopped (SIGINT)" in stderr and "Traceback" not in stderr
+    rec = read_recording(out)
+    assert len(rec) == summary_count(stdout) > 300
+    assert_ramp(rec)  # complete: every frame from the first to the last
+    assert rec.raw_joint_names == tuple(CHANNELS) and not rec.glove_joint_names  # no --sensors
+    assert [p.name for p in tmp_path.iterdir()] == ["rec.csv"]  # no temporary file left
+
+
+def test_record_survives_an_unplugged_board(emulator_exe, tmp_path):
+    out = tmp_path / "rec.csv"
+    link = tmp_path / "glove"
+    with Emulator(emulator_exe, "--rate", "0", "--link", str(link), "--waveform", "ramp",
+                  "--replug-after", "150", "--replug-delay", "0.5") as emu:  # fmt: skip
+        r = run_cli("record", "--port", str(link), "-o", str(out), "--rate", "200",
+                    "--duration", "2.5")  # fmt: skip
+        emu_stats = emu.stop()
+    assert r.returncode == 0, r.stderr
+    assert emu_stats["replugs"] == 1
+    assert "reconnecting" in r.stderr and "reconnected" in r.stderr  # reported on stderr
+    device = next(ln for ln in r.stdout.splitlines() if "device:" in ln)
+    counts = dict(part.rsplit(" ", 1) for part in device.split("device: ")[1].split(", "))
+    lost = int(counts["lost"])
+    assert int(counts["disconnects"]) >= 1 and int(counts["reconnects"]) >= 1
+    assert lost >= emu_stats["unplugged"] > 0
+    rec = read_recording(out)
+    assert_ramp(rec, lost=lost)  # the frames lost while unplugged, counted by sequence
+    assert np.sum(rec.time > rec.time[0] + 1.0) > 50  # it went on recording afterwards
+
+
+# ---------------------------------------------------------------------------------------------
+# stream
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Bridge(threading.Thread):
+    """A vendor bridge: sends constant glove joints (S, B, R) at ``rate`` Hz."""
+
+    def __init__(self, port: int, joints: dict[str, float], rate: float = 200.0):
+        super().__init__(daemon=True)
+        self.addr = ("127.0.0.1", port)
+        self.joints = joints
+        self.period = 1.0 / rate
+        self.done = threading.Event()
+
+    def run(self) -> None:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            seq = 0
+            while not self.done.wait(self.period):
+                data = encode_glove_datagram(seq, time.monotonic(), self.joints, source="test")
+                sock.sendto(data, self.addr)
+                seq += 1
+
+
+@pytest.fixture(scope="module")
+def posture(sensors):
+    """One frame of a simulated grasp: the board's counts, the vendor's angles, and the
+    hand posture the pipeline gives for them offline (the expected output)."""
+    from coupled_ik.drivers.simulated import SimulatedSource
+    from coupled_ik.ik import CoupledSolver, Coupling
+    from coupled_ik.models.glove import GloveModel
+    from coupled_ik.models.hand import HandModel
+    from coupled_ik.pipeline import Pipeline
+
+    rec = SimulatedSource("grasp", sensors=sensors, realtime=False, rate=50).recording
+    k = int(np.flatnonzero(rec["valid"] == 1)[len(rec) // 2])
+    counts = [int(rec[raw_column(j)][k]) for j in CHANNELS]
+    vendor = {j: float(rec[j][k]) for j in rec.glove_joint_names}
+    readings = dict(vendor)
+    readings.update({j: float(sensors.maps[j](c)) for j, c in zip(CHANNELS, counts)})
+    hand = HandModel.default("right")
+    pipeline = Pipeline(hand, GloveModel.default(side="right"), CoupledSolver(hand, Coupling()))
+    sol = pipeline.solve_frame(readings)
+    truth = np.array([rec["true_" + j][k] for j in hand.joint_names])
+    return counts, vendor, sol.q_array, truth, hand.joint_names
+
+
+def test_stream_publishes_the_expected_hand_joints(emulator_exe, tmp_path, posture):
+    counts, vendor, expected, truth, names = posture
+    csv = tmp_path / "counts.csv"
+    csv.write_text("# " + ",".join(CHANNELS) + "\n" + ",".join(map(str, counts)) + "\n")
+    out, summary_path = tmp_path / "solved.csv", tmp_path / "summary.json"
+    vendor_port = _free_udp_port()
+    client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    client.bind(("127.0.0.1", 0))
+    client.settimeout(0.2)
+    bridge = Bridge(vendor_port, vendor)
+    bridge.start()
+    datagrams: list[tuple[float, bytes]] = []
+    try:
+        with Emulator(emulator_exe, "--rate", "0", "--csv", str(csv)) as emu:
+            proc = subprocess.Popen(
+                cli("stream", "--port", emu.path, "--sensors", str(SENSORS), "--rate", "200",
+                    "--udp-vendor", f"127.0.0.1:{vendor_port}",
+                    "--udp", f"127.0.0.1:{client.getsockname()[1]}", "--duration", "2.0",
+                    "-o", str(out), "--summary-json", str(summary_path)),
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+            )  # fmt: skip
+            t_end = time.monotonic() + 60
+            while proc.poll() is None and time.monotonic() < t_end:
+                try:
+                    data = client.recv(65536)
+                except TimeoutError:
+                    continue
+                datagrams.append((time.monotonic(), data))
+            stdout, stderr = proc.communicate(timeout=30)
+    finally:
+        bridge.done.set()
+        client.close()
+    assert proc.returncode == 0, stderr
+    assert "Traceback" not in stderr
+    summary = json.loads(summary_path.read_text())
+    assert summary["solved"] > 150 and summary["device"]["dropped"] == 0
+    assert summary["published"] == len(datagrams) == summary["solved"] + summary["invalid"]
+    assert summary["digits"] == ["thumb", "index", "middle", "ring", "little"]
+    msgs = [decode_hand_datagram(data) for _, data in datagrams]
+    assert [m.sequence for m in msgs] == list(range(len(msgs)))  # none lost on loopback
+    valid = [m for m in msgs if m.valid]
+    assert len(valid) == summary["solved"] > 150
+    for (received, _), m in zip(datagrams, msgs):
+        assert m.time <= received  # the glove's measurement time, on this host's clock
+        assert m.side == "right" and set(m.joints) == set(HAND_JOINT_NAMES)
+    q = np.array([[m.joints[n] for n in names] for m in valid])
+    # the same posture as the pipeline solved offline, frame after frame
+    assert np.max(np.abs(q - expected)) < np.radians(0.5)
+    assert np.sqrt(np.mean((q[-1] - truth) ** 2)) < np.radians(5.0)  # and near the truth
+    assert all(m.quality["converged"] for m in valid[-50:])
+    lat = summary["latency"]
+    assert 0 < lat["p50_s"] <= lat["p99_s"] < 0.1
+    assert "latency (sample received -> datagram sent): p50" in stdout
+    solved = read_table(out)
+    assert len(solved) == len(msgs) and np.sum(solved["valid"]) == len(valid)
+    assert {"converged", "iterations", "index_tip_error", "latency"} <= set(solved.names)
+    np.testing.assert_allclose(solved[names[5]][solved["valid"] == 1], q[:, 5])
+
+
+def test_stream_replay_matches_solve(tmp_path):
+    """stream --port replay: solves every frame as `solve` does (same warm starts)."""
+    from coupled_ik.drivers.simulated import SimulatedSource
+
+    rec = SimulatedSource("pinch", realtime=False, rate=50).recording
+    rec_path = tmp_path / "rec.csv"
+    write_table(rec_path, rec.table())
+    out = tmp_path / "solved.csv"
+    r = run_cli("stream", "--port", f"replay:{rec_path}", "--speed", "8", "--every-frame",
+                "--no-udp", "-o", str(out))  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    expected = run_cli("solve", str(rec_path), "-o", str(tmp_path / "ref.csv"), "--no-progress")
+    assert expected.returncode == 0, expected.stderr
+    got, ref = read_table(out), read_table(tmp_path / "ref.csv")
+    assert len(got) == len(ref) == len(rec)
+    np.testing.assert_array_equal(got["valid"], ref["valid"])
+    ok = ref["valid"] == 1
+    assert ok.sum() > 0.9 * len(rec)
+    for name in HAND_JOINT_NAMES:
+        np.testing.assert_allclose(got[name][ok], ref[name][ok], atol=1e-9)
+    np.testing.assert_allclose(got.time, (rec.time - rec.time[0]) / 8, atol=0.05)
+
+
+# ---------------------------------------------------------------------------------------------
+# bad input: exit 2, a message naming the thing, no traceback
+
+
+@pytest.mark.parametrize("command", ["record", "stream"])
+def test_bad_port_exits_2_with_a_clear_message(command, tmp_path):
+    port = str(tmp_path / "no-such-tty")
+    args = ["--port", port, "--sensors", str(SENSORS), "-o", str(tmp_path / "out.csv")]
+    r = run_cli(command, *args)
+    assert r.returncode == 2
+    assert f"coupled-ik {command}: error: {port}: cannot open" in r.stderr
+    assert "Traceback" not in r.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--udp", "localhost"], "--udp 'localhost': expected HOST:PORT"),
+        (["--udp-vendor", "127.0.0.1:70000"], "--udp-vendor '127.0.0.1:70000': expected"),
+        (["--port", "sim:walk"], "unknown motion 'walk'; valid: sim:demo"),
+        (["-o", "out.txt"], "unknown file type '.txt'"),
+        (["--rate", "0"], "--rate must be a positive integer"),
+    ],
+)
+def test_bad_options_exit_2(args, message, tmp_path):
+    base = {"--port": "sim:demo", "--duration": "0.5", "--no-udp": None}
+    given = {a for a in args if a.startswith("-")}
+    argv = [x for k, v in base.items() if k not in given for x in ([k] if v is None else [k, v])]
+    if "--udp" in given:
+        argv.remove("--no-udp")
+    r = run_cli("stream", *argv, *args)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert message in r.stderr and "Traceback" not in r.stderr
+
+
+def test_stream_says_what_the_glove_data_lacks(emulator_exe):
+    with Emulator(emulator_exe, "--rate", "0") as emu:
+        no_vendor = run_cli("stream", "--port", emu.path, "--sensors", str(SENSORS),
+                            "--no-udp", "--duration", "5")  # fmt: skip
+        no_sensors = run_cli("stream", "--port", emu.path, "--no-udp", "--duration", "5")
+    assert no_vendor.returncode == 2 and no_sensors.returncode == 2
+    assert "add --udp-vendor HOST:PORT" in no_vendor.stderr
+    assert "raw counts: give a sensor calibration with --sensors" in no_sensors.stderr
+    assert "Traceback" not in no_vendor.stderr + no_sensors.stderr

@@ -22,6 +22,7 @@ import time
 from collections.abc import Mapping
 
 import numpy as np
+import pinocchio as pin
 import placo
 
 from coupled_ik.errors import CoupledIKError, SolverError
@@ -199,6 +200,17 @@ class CoupledSolver(Solver):
         self._active: tuple[frozenset[str], bool, bool] | None = None
         self._seed = seed_configuration(hand)
         self._analytic = AnalyticFingerSolver(hand) if hand.profile is not None else None
+        # Digits whose middle joint may go negative (the thumb's MCP, -4.4 deg on the default
+        # hand): a warm start through the straight digit can cross onto the mirrored branch.
+        lower = dict(zip(hand.joint_names, hand.lower))
+        self._mirror_joints = {
+            d: index(naming.hand_joint(d, "middle"))
+            for d in DIGITS
+            if lower[naming.hand_joint(d, "middle")] < 0.0
+        }
+        self._axis_index = {
+            d: (1, 0, 2) if d == "thumb" else (0, 1, 2) for d in DIGITS
+        }  # local x, y, z of the flexion, yaw and roll tasks
 
     def _configure(self, digits: frozenset[str], with_orientation: bool, motion: bool) -> None:
         key = (digits, with_orientation, motion)
@@ -253,6 +265,55 @@ class CoupledSolver(Solver):
         lim = tuple(hand.joint_names[i] for i in np.flatnonzero(mask))
         return (dict(zip(digits, pos_err.tolist())), dict(zip(digits, rot_err.tolist())), lim)
 
+    def _cost_from_robot(self, targets, q_prior: np.ndarray | None) -> float:
+        """The objective at the robot's current (updated) configuration."""
+        qvec = self._get_q()
+        cost = self.w_rest * float(qvec @ qvec) if q_prior is None else 0.0
+        if q_prior is not None:
+            cost += self.w_motion * float(np.sum((qvec - q_prior) ** 2))
+        for d, T in targets.items():
+            R = np.array(self.robot.get_T_world_frame(self._tip_frames[d]))
+            if self._T_palm_world is not None:
+                R = self._T_palm_world @ R
+            cost += self.w_position * float(np.sum((R[:3, 3] - T[:3, 3]) ** 2))
+            e = pin.log3(R[:3, :3].T @ T[:3, :3])  # in the fingertip's local axes
+            for w, k in zip(self.w_axis, self._axis_index[d]):
+                cost += w * float(e[k]) ** 2
+        for f, r, i_pip, i_dip in self._pairs:
+            if f in targets:
+                cost += self.coupling.weight * float(qvec[i_dip] - r * qvec[i_pip]) ** 2
+        return cost
+
+    def _unmirror(self, targets, q_prior: np.ndarray | None, done: bool) -> tuple[int, bool]:
+        """Re-solve digits that a warm start left on the mirrored branch; keep the better.
+
+        Where a digit's middle joint may go negative (the thumb's MCP), a warm start through
+        the straight digit can cross onto the mirrored two-link branch (MCP negative, CMC and
+        IP compensating); the joint limit then holds it there for the rest of a stream, even
+        on exact targets (measured: benchmarks/accuracy.py, thumb MCP RMSE 13 deg without
+        noise). Such digits are re-seeded from the closed form (the positive branch) and
+        iterated again; the result with the lower objective is kept.
+
+        Returns:
+            The extra QP steps and the convergence flag of the kept result.
+        """
+        if self._analytic is None or not self._mirror_joints:
+            return 0, done
+        q = self._get_q()
+        mirrored = [d for d, i in self._mirror_joints.items() if d in targets and q[i] < 0.0]
+        if not mirrored:
+            return 0, done
+        cost = self._cost_from_robot(targets, q_prior)
+        seed = q.copy()
+        for d in mirrored:
+            seed[self._digit_index[d]] = self._analytic.solve_digit(d, targets[d])[0][0]
+        self._set_q(seed)
+        n, done2 = self._iterate(self.max_iterations)
+        if self._cost_from_robot(targets, q_prior) < cost:
+            return n, done2
+        self._set_q(q)
+        return n, done
+
     # -- solving ---------------------------------------------------------------------------
     def solve(
         self, targets: Targets, q0: Mapping[str, float] | np.ndarray | None = None
@@ -299,6 +360,8 @@ class CoupledSolver(Solver):
                 self._prior_at_zero = True
             self._configure(digits, with_orientation=True, motion=motion)
             n, done = self._iterate(self.max_iterations)
+            n2, done = self._unmirror(targets, qv if motion else None, done)
+            n += n2
         iterations += n
 
         qvec = self._get_q()

@@ -32,6 +32,56 @@ from coupled_ik.recordings import (
 
 INVALID_POLICIES = ("flag", "fail")
 
+TRACKING_DEFAULTS = {
+    "time_constant_frames": 200.0,
+    "max_step_translation_m": 1e-4,
+    "max_step_rotation_rad": math.radians(0.05),
+    "max_residual_m": 0.005,
+}
+"""Settings of the alignment tracker made by ``alignment_tracker=True``: a memory of 200
+frames (2 s at 100 Hz), steps of at most 0.1 mm and 0.05 deg per frame, digits whose IK
+residual exceeds 5 mm left out. Measured on simulated slip in ``docs/drift.md``."""
+
+DRIFT_TRANSLATION_COLUMN = "alignment_drift_translation"
+"""Solved output with alignment tracking: distance (m) of the tracked alignment from the
+initial one, per frame."""
+DRIFT_ROTATION_COLUMN = "alignment_drift_rotation"
+"""Solved output with alignment tracking: rotation angle (rad) of the tracked alignment
+from the initial one, per frame."""
+
+
+def make_alignment_tracker(
+    T_palm_glove: np.ndarray, frame_rate: float, track_rate: float = 0.5, **options
+):
+    """An :class:`~coupled_ik.calibration.alignment.AlignmentTracker` for a frame rate.
+
+    Args:
+        T_palm_glove: the initial alignment (4x4).
+        frame_rate: frames per second of the data (Hz).
+        track_rate: how fast the estimate adapts, 1 / its time constant (1/s); the default
+            0.5/s remembers about the last 2 s.
+        **options: other :class:`AlignmentTracker` arguments (override
+            :data:`TRACKING_DEFAULTS`).
+    """
+    from coupled_ik.calibration.alignment import AlignmentTracker
+
+    if not (track_rate > 0 and math.isfinite(track_rate)):
+        raise CoupledIKError(f"track_rate must be > 0 (1/s), got {track_rate!r}")
+    if not (frame_rate > 0 and math.isfinite(frame_rate)):
+        raise CoupledIKError(f"frame_rate must be > 0 (Hz), got {frame_rate!r}")
+    kw = dict(TRACKING_DEFAULTS)
+    kw["time_constant_frames"] = max(1.0, frame_rate / track_rate)
+    kw.update(options)
+    return AlignmentTracker(T_palm_glove, **kw)
+
+
+def _drift(T: np.ndarray, T0: np.ndarray) -> tuple[float, float]:
+    """Translation (m) and rotation angle (rad) of T relative to T0."""
+    dt = float(np.linalg.norm(T[:3, 3] - T0[:3, 3]))
+    R = T[:3, :3] @ T0[:3, :3].T
+    cos = min(1.0, max(-1.0, 0.5 * (float(np.trace(R)) - 1.0)))
+    return dt, math.acos(cos)
+
 
 def tip_orientation_column(digit: str) -> str:
     """Name of the fingertip orientation error column of a solved output, in rad."""
@@ -51,6 +101,11 @@ class Summary:
         max_tip_error: largest fingertip position error (m).
         elapsed: wall-clock seconds for the solve (I/O excluded).
         invalid_reasons: count per reason.
+        alignment: with alignment tracking, the final ``T_palm_glove`` (4x4), else None.
+        alignment_drift_translation: with tracking, how far the final alignment moved from
+            the initial one (m), else NaN.
+        alignment_drift_rotation: the same for the rotation (rad).
+        alignment_updates: frames the alignment tracker accepted.
     """
 
     frames: int = 0
@@ -61,6 +116,10 @@ class Summary:
     max_tip_error: float = math.nan
     elapsed: float = 0.0
     invalid_reasons: dict[str, int] = dataclasses.field(default_factory=dict)
+    alignment: np.ndarray | None = None
+    alignment_drift_translation: float = math.nan
+    alignment_drift_rotation: float = math.nan
+    alignment_updates: int = 0
 
     @property
     def frames_per_second(self) -> float:
@@ -78,6 +137,14 @@ class Summary:
         if self.invalid_reasons:
             reasons = ", ".join(f"{k}: {v}" for k, v in sorted(self.invalid_reasons.items()))
             lines.append(f"invalid frames by reason: {reasons}")
+        if self.alignment is not None:
+            t = self.alignment[:3, 3] * 1e3
+            lines.append(
+                f"alignment tracking: drift {self.alignment_drift_translation * 1e3:.2f} mm, "
+                f"{math.degrees(self.alignment_drift_rotation):.2f} deg "
+                f"({self.alignment_updates}/{self.valid} frames used); final T_palm_glove "
+                f"xyz [mm] = ({t[0]:.1f}, {t[1]:.1f}, {t[2]:.1f})"
+            )
         return "\n".join(lines)
 
 
@@ -91,9 +158,24 @@ class Pipeline:
         T_palm_glove: pose of the glove base in the palm frame (4x4); None uses the
             glove's default alignment for the hand's side.
         sensors: a sensor calibration for recordings with raw columns, or None.
+        alignment_tracker: follow a slipping glove: an
+            :class:`~coupled_ik.calibration.alignment.AlignmentTracker` (started from its own
+            initial alignment), True for one with :data:`TRACKING_DEFAULTS` started from
+            ``T_palm_glove``, or None (the alignment stays fixed). After each solved frame the
+            tracker takes the pairs (fingertip frames of the IK solution, glove fingertip
+            frames) of the digits whose IK residual is small, and the next frame's targets use
+            its current estimate. See ``docs/drift.md`` for what it can and cannot see.
     """
 
-    def __init__(self, hand: HandModel, glove, solver: Solver, T_palm_glove=None, sensors=None):
+    def __init__(
+        self,
+        hand: HandModel,
+        glove,
+        solver: Solver,
+        T_palm_glove=None,
+        sensors=None,
+        alignment_tracker=None,
+    ):
         if solver.hand is not hand:
             raise CoupledIKError("Pipeline: the solver must be built on the same hand model")
         self.hand = hand
@@ -108,12 +190,36 @@ class Pipeline:
             raise CoupledIKError("Pipeline: T_palm_glove must be a finite 4x4 transform")
         self.T_palm_glove = T
         self.sensors = sensors
+        self.alignment_tracker = self._make_tracker(alignment_tracker)
+
+    def _make_tracker(self, tracker):
+        if tracker is None or tracker is False:
+            return None
+        from coupled_ik.calibration.alignment import AlignmentTracker
+
+        if getattr(self.solver, "uses_readings", False):
+            raise CoupledIKError(
+                f"Pipeline: alignment tracking needs a solver on fingertip targets, not "
+                f"{self.solver.name!r}"
+            )
+        if tracker is True:
+            return AlignmentTracker(self.T_palm_glove, **TRACKING_DEFAULTS)
+        if not isinstance(tracker, AlignmentTracker):
+            raise CoupledIKError(
+                "Pipeline: alignment_tracker must be an AlignmentTracker, True or None, got "
+                f"{type(tracker).__name__}"
+            )
+        return tracker
 
     # -- one frame ---------------------------------------------------------------------------
-    def targets(self, readings: Mapping[str, float] | np.ndarray) -> dict[str, np.ndarray]:
-        """Fingertip targets ``{digit: T_palm_tip}`` from glove readings (rad)."""
+    def targets(
+        self, readings: Mapping[str, float] | np.ndarray, T_palm_glove: np.ndarray | None = None
+    ) -> dict[str, np.ndarray]:
+        """Fingertip targets ``{digit: T_palm_tip}`` from glove readings (rad), through
+        ``T_palm_glove`` (default: the pipeline's fixed alignment)."""
         T_glove = self.glove.fingertip_frames(readings)
-        return {d: self.T_palm_glove @ T for d, T in T_glove.items()}
+        X = self.T_palm_glove if T_palm_glove is None else T_palm_glove
+        return {d: X @ T for d, T in T_glove.items()}
 
     def digits_in(self, names) -> tuple[str, ...]:
         """Digits whose glove joints are all among ``names``; a digit with some of its joints
@@ -137,9 +243,13 @@ class Pipeline:
         readings: Mapping[str, float],
         q0: np.ndarray | None = None,
         digits: tuple[str, ...] | None = None,
+        T_palm_glove: np.ndarray | None = None,
     ) -> Solution:
-        """One frame: glove readings (rad) -> FK -> alignment -> IK (warm start ``q0``)."""
-        targets = self.targets(readings)
+        """One frame: glove readings (rad) -> FK -> alignment -> IK (warm start ``q0``).
+
+        ``T_palm_glove`` overrides the pipeline's alignment for this frame (e.g. a tracked
+        one); :meth:`stream` does the tracking."""
+        targets = self.targets(readings, T_palm_glove)
         if digits is not None:
             targets = {d: targets[d] for d in digits}
         if getattr(self.solver, "uses_readings", False):
@@ -238,6 +348,11 @@ class Pipeline:
         ori_err = {d: np.full(n, np.nan) for d in digits}
         from tqdm import tqdm
 
+        tracker = self.alignment_tracker
+        if tracker is not None:
+            tracker.reset()  # every recording starts from the initial alignment
+            drift_t = np.full(n, np.nan)
+            drift_r = np.full(n, np.nan)
         t0 = time.perf_counter()
         stream = self.stream(digits)
         index = {name: i for i, name in enumerate(names)}
@@ -266,6 +381,8 @@ class Pipeline:
             for d in digits:
                 tip_err[d][i] = sol.tip_position_error[d]
                 ori_err[d][i] = sol.tip_orientation_error[d]
+            if tracker is not None:
+                drift_t[i], drift_r[i] = _drift(tracker.T_palm_glove, tracker.T_initial)
         bar.close()
         elapsed = time.perf_counter() - t0
 
@@ -279,6 +396,9 @@ class Pipeline:
             cols[tip_error_column(d)] = tip_err[d]
         for d in digits:
             cols[tip_orientation_column(d)] = ori_err[d]
+        if tracker is not None:
+            cols[DRIFT_TRANSLATION_COLUMN] = drift_t
+            cols[DRIFT_ROTATION_COLUMN] = drift_r
         for joint in rec.true_names:
             cols[TRUE_PREFIX + joint] = rec[TRUE_PREFIX + joint]
         errs = np.column_stack([tip_err[d] for d in digits])[ok] if ok.any() else np.zeros((0,))
@@ -292,6 +412,12 @@ class Pipeline:
             elapsed=elapsed,
             invalid_reasons=reasons,
         )
+        if tracker is not None:
+            summary.alignment = tracker.T_palm_glove
+            summary.alignment_drift_translation, summary.alignment_drift_rotation = _drift(
+                tracker.T_palm_glove, tracker.T_initial
+            )
+            summary.alignment_updates = stream.tracked
         return cols, summary
 
 
@@ -299,7 +425,9 @@ class FrameStream:
     """Frame-by-frame solving for live data: warm starts, gaps, counts.
 
     Use :meth:`Pipeline.stream`. ``step(readings)`` solves one frame; ``gap()`` marks an
-    invalid frame (no velocity is extrapolated across it).
+    invalid frame (no velocity is extrapolated across it). With the pipeline's
+    ``alignment_tracker``, each solved frame updates the tracker and the next frame's
+    targets use its estimate (:attr:`T_palm_glove`); ``tracked`` counts the frames it used.
     """
 
     def __init__(self, pipeline: Pipeline, digits: tuple[str, ...] | None, predict: bool):
@@ -308,11 +436,40 @@ class FrameStream:
         self.warm = WarmStart(pipeline.hand, None, predict)
         self.solved = 0
         self.invalid = 0
+        self.tracked = 0
+
+    @property
+    def T_palm_glove(self) -> np.ndarray:
+        """The alignment the next frame will use (tracked, or the pipeline's fixed one)."""
+        tracker = self.pipeline.alignment_tracker
+        return self.pipeline.T_palm_glove if tracker is None else tracker.T_palm_glove
 
     def step(self, readings: Mapping[str, float]) -> Solution:
-        sol = self.pipeline.solve_frame(readings, self.warm.guess(), self.digits)
+        tracker = self.pipeline.alignment_tracker
+        if tracker is None:
+            sol = self.pipeline.solve_frame(readings, self.warm.guess(), self.digits)
+        else:
+            sol = self._step_tracked(readings, tracker)
         self.warm.update(sol.q_array)
         self.solved += 1
+        return sol
+
+    def _step_tracked(self, readings: Mapping[str, float], tracker) -> Solution:
+        # The pairs are (fingertip frames of the IK solution, glove fingertip frames): the
+        # IK residual is what the joints could not absorb; digits with a large residual
+        # (unreachable target, bad reading) are left out by the tracker's max_residual_m.
+        p = self.pipeline
+        T_glove = p.glove.fingertip_frames(readings)
+        digits = tuple(T_glove) if self.digits is None else self.digits
+        X = tracker.T_palm_glove
+        sol = p.solver.solve({d: X @ T_glove[d] for d in digits}, self.warm.guess())
+        tips = p.hand.fingertip_frames(sol.q_array)
+        if tracker.update(
+            {d: tips[d] for d in digits},
+            {d: T_glove[d] for d in digits},
+            residual_m=sol.tip_position_error,
+        ):
+            self.tracked += 1
         return sol
 
     def gap(self) -> None:

@@ -1,0 +1,153 @@
+"""The accuracy benchmark runs end to end at tiny size, and its numbers make sense."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from benchmarks import accuracy  # noqa: E402
+from benchmarks.peers.kdl import kdl_available  # noqa: E402
+from coupled_ik.ik import CoupledSolver  # noqa: E402
+from coupled_ik.models.hand import HandModel  # noqa: E402
+from coupled_ik.models.naming import LONG_FINGERS  # noqa: E402
+
+TINY = ["--quick", "--step", "20", "--free-s", "2", "--noise", "0", "0.5", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("accuracy")
+    data = accuracy.run([*TINY, "--out", str(out)])
+    return out, data
+
+
+def _main(data, variant, noise):
+    return next(r for r in data["main"] if r["variant"] == variant and r["noise_deg"] == noise)
+
+
+def _cls(rows, variant, noise, cls):
+    return next(
+        r for r in rows if r["variant"] == variant and r["noise_deg"] == noise and r["class"] == cls
+    )
+
+
+def test_writes_report_json_and_figure(tiny_run):
+    out, data = tiny_run
+    assert json.loads((out / "accuracy_quick.json").read_text()) == data
+    md = (out / "accuracy_quick.md").read_text()
+    for text in ("Headline", "realistic noise", "Per motion", "Sweep of the coupling sigma"):
+        assert text in md
+    assert "accuracy_quick_sigma_sweep.png" in md
+    png = (out / "accuracy_quick_sigma_sweep.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+    meta = data["meta"]
+    assert meta["realistic_noise_deg"] == 0.5 and meta["machine"]["versions"]["placo"]
+    assert meta["session"]["frames_solved"] > 50 and meta["elapsed_s"] > 0
+
+
+def test_every_method_at_every_noise_level(tiny_run):
+    _, data = tiny_run
+    expected = {"coupled", "coupled_nocoupling", "dls", "regression", "analytic"}
+    if kdl_available()[0]:
+        expected |= {"kdl_nr_jl", "kdl_lma", "kdl_lma_equal"}
+    for noise in (0.0, 0.5):
+        rows = [r for r in data["main"] if r["noise_deg"] == noise]
+        assert {r["variant"] for r in rows} == expected
+        for r in rows:
+            for t in accuracy.HEADLINE_TYPES:
+                assert r[f"rmse_{t}_deg"] >= 0.0
+            assert r["tip_error_mean_mm"] >= 0.0
+    classes = {r["class"] for r in data["classes"]}
+    assert set(accuracy.CLASSES) <= classes
+    assert {accuracy.COUPLED_CLASS, accuracy.DECOUPLED_CLASS, "all"} <= classes
+
+
+def test_class_metrics_agree_with_compare(tiny_run):
+    # "all" pools every joint of every valid frame, like compare's own row
+    _, data = tiny_run
+    for r in data["main"]:
+        c = _cls(data["classes"], r["variant"], r["noise_deg"], "all")
+        for t in ("mcp", "pip", "dip", "thumb_mcp"):
+            assert c[f"rmse_{t}_deg"] == pytest.approx(r[f"rmse_{t}_deg"], rel=1e-9, abs=1e-9)
+        assert c["tip_error_mean_mm"] == pytest.approx(r["tip_error_mean_mm"], rel=1e-6)
+
+
+def test_exact_methods_are_exact_without_noise(tiny_run):
+    _, data = tiny_run
+    for v in ("coupled_nocoupling", "analytic"):
+        r = _main(data, v, 0.0)
+        for t in ("mcp", "pip", "dip", "thumb_cmc", "thumb_mcp", "thumb_ip"):
+            assert r[f"rmse_{t}_deg"] < 0.5, (v, t)
+    # the thumb is not left on its mirrored branch (CoupledSolver's warm-start fix)
+    r = _main(data, "coupled", 0.0)
+    assert max(r[f"rmse_thumb_{k}_deg"] for k in ("cmc", "mcp", "ip")) < 1.0
+    # noise makes the closed form worse
+    assert (
+        _main(data, "analytic", 0.5)["rmse_dip_deg"] > _main(data, "analytic", 0.0)["rmse_dip_deg"]
+    )
+
+
+def test_vendor_regression_misses_the_pinch(tiny_run):
+    _, data = tiny_run
+    pinched = _cls(data["classes"], "regression", 0.0, accuracy.DECOUPLED_CLASS)
+    exact = _cls(data["classes"], "coupled_nocoupling", 0.0, accuracy.DECOUPLED_CLASS)
+    assert pinched["rmse_dip_deg"] > 10.0 > exact["rmse_dip_deg"]
+
+
+def test_sigma_sweep_shows_the_trade_off(tiny_run):
+    _, data = tiny_run
+    sweep = data["sweep"]
+    stiff = _cls(sweep, "sigma 5", 0.0, accuracy.DECOUPLED_CLASS)
+    off = _cls(sweep, "sigma off", 0.0, accuracy.DECOUPLED_CLASS)
+    assert stiff["rmse_dip_deg"] > off["rmse_dip_deg"] + 2.0  # a stiff prior bends the DIP
+    # the default's sweep row is the main table's coupled row (same frames, same solver)
+    sigma = CoupledSolver(HandModel.default()).coupling.sigma_deg
+    name = f"sigma {sigma:g}"
+    if name in {r["variant"] for r in sweep}:
+        for noise in (0.0, 0.5):
+            a = _cls(sweep, name, noise, "all")
+            assert a["rmse_dip_deg"] == pytest.approx(_main(data, "coupled", noise)["rmse_dip_deg"])
+    choice = data["sigma_choice"]
+    assert choice["best"] in {r["variant"] for r in sweep}
+    assert choice["noise_deg"] == 0.5
+    target = data["target"]
+    assert target["noise_deg"] == 0.5 and isinstance(target["met"], bool)
+    assert target["dip_met"] == (target["dip_change_pct"] <= -30.0)
+
+
+def test_natural_free_motion_keeps_the_coupling_with_its_spread():
+    hand = HandModel.default()
+    m = accuracy.natural_free_motion(hand, duration=6.0, seed=3)
+    assert np.all(m.q >= hand.lower - 1e-12) and np.all(m.q <= hand.upper + 1e-12)
+    names = hand.joint_names
+    ratios = []
+    for f in LONG_FINGERS:
+        pip = m.q[:, names.index(f"{f}_middle_joint")]
+        dip = m.q[:, names.index(f"{f}_distal_joint")]
+        bent = pip > math.radians(20)
+        ratios.append(dip[bent] / pip[bent])
+        assert np.corrcoef(pip, dip)[0, 1] > 0.8
+    r = np.concatenate(ratios)
+    assert abs(np.median(r) - 2 / 3) < 0.1
+    assert 0.1 < np.std(r) < 0.3  # it spreads, but not wildly
+
+
+def test_session_labels_the_pinched_finger():
+    hand = HandModel.default()
+    size = dict(accuracy.SIZES["quick"], free_s=2.0)
+    session = accuracy.build_session(hand, size, seed=0)
+    assert len(session.kind) == len(session.motion) == len(session.pinched)
+    masks = accuracy.class_masks(hand, session, step=1)
+    pinch = session.kind == "pinch"
+    assert set(session.pinched[pinch]) == set(LONG_FINGERS)
+    assert np.all(masks[accuracy.DECOUPLED_CLASS][pinch].sum(axis=1) == 4)
+    assert not masks[accuracy.DECOUPLED_CLASS][~pinch].any()
+    assert np.array_equal(masks["all"].sum(axis=1), np.full(len(pinch), 20))

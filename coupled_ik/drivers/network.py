@@ -80,6 +80,8 @@ class JointDatagram:
 
 def _jsonable(x: Any) -> Any:
     """Plain JSON types; non-finite floats become null (JSON has no NaN)."""
+    if isinstance(x, float):  # the common case first (numpy float64 included): ~10x faster
+        return float(x) if math.isfinite(x) else None
     if isinstance(x, Mapping):
         return {str(k): _jsonable(v) for k, v in x.items()}
     if isinstance(x, str) or x is None or isinstance(x, bool):

@@ -44,6 +44,37 @@ def add_model_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_tracking_arguments(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("alignment tracking (a glove that slips)")
+    g.add_argument(
+        "--track-alignment",
+        action="store_true",
+        help="re-estimate T_palm_glove on the fly from the solved frames (slow, bounded "
+        "updates from digits with small IK residuals), so that glove slip is followed "
+        "rather than absorbed by the joint angles; the output gets alignment_drift_* "
+        "columns (m, rad). See docs/drift.md",
+    )
+    g.add_argument(
+        "--track-rate",
+        type=float,
+        metavar="PER_S",
+        help="how fast the tracked alignment adapts: 1 / its time constant, per second "
+        "(default 0.5: a memory of about 2 s); needs --track-alignment",
+    )
+
+
+def make_tracker(args: argparse.Namespace, T_palm_glove, frame_rate: float):
+    """The alignment tracker asked for by --track-alignment (None without it)."""
+    rate = getattr(args, "track_rate", None)
+    if not getattr(args, "track_alignment", False):
+        if rate is not None:
+            raise CoupledIKError("--track-rate needs --track-alignment")
+        return None
+    from coupled_ik.pipeline import make_alignment_tracker
+
+    return make_alignment_tracker(T_palm_glove, frame_rate, 0.5 if rate is None else rate)
+
+
 def add_solver_arguments(p: argparse.ArgumentParser, default: str = "coupled") -> None:
     g = p.add_argument_group("solver")
     g.add_argument(

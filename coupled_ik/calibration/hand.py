@@ -864,18 +864,11 @@ def tips_from_recording(
             with all of its glove joints.
         CalibrationError: glove angles that look like degrees (beyond 2 pi).
     """
+    from coupled_ik.calibration.poses import glove_angles
     from coupled_ik.recordings import Recording, read_recording
 
     rec = recording if isinstance(recording, Recording) else read_recording(recording)
-    where = str(rec.path) if rec.path is not None else "<recording>"
-    angles, ok = _glove_angles(rec, sensors)
-    for name, v in angles.items():
-        finite = v[np.isfinite(v)]
-        if len(finite) and np.abs(finite).max() > 2 * math.pi:
-            raise CalibrationError(
-                f"{where}: column '{name}' has values up to {np.abs(finite).max():g}, beyond "
-                "2 pi: glove angles must be in radians (degrees given?)"
-            )
+    angles, ok = glove_angles(rec, sensors)
     digits = []
     for d in glove.digits:
         joints = [naming.glove_joint(d, k) for k in naming.glove_joint_kinds(d)]
@@ -900,31 +893,6 @@ def tips_from_recording(
         T[~good] = np.nan
         out[d] = T
     return out
-
-
-def _glove_angles(rec, sensors) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    from coupled_ik.errors import RecordingError
-    from coupled_ik.recordings import RAW_PREFIX, VALID_COLUMN
-
-    n = len(rec)
-    ok = np.ones(n, dtype=bool)
-    angles = {name: rec[name] for name in rec.glove_joint_names}
-    raw = {name[len(RAW_PREFIX) :]: rec[name] for name in rec.raw_names}
-    if raw:
-        if sensors is None:
-            if not angles:
-                raise RecordingError(
-                    "the recording has raw sensor columns only: give a sensor calibration",
-                    rec.path,
-                )
-        else:
-            converted, in_range = sensors.apply(raw)
-            ok &= np.asarray(in_range, dtype=bool)
-            for k, v in converted.items():
-                angles.setdefault(k, v)
-    if VALID_COLUMN in rec:
-        ok &= rec[VALID_COLUMN] == 1
-    return angles, ok
 
 
 def fit_hand_from_recording(

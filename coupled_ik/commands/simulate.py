@@ -9,6 +9,10 @@ from pathlib import Path
 from coupled_ik.commands import common
 
 MOTIONS = ("demo", "grasp", "pinch", "bends", "spread", "thumb", "free", "study")
+CALIBRATION_MOTIONS = ("molds", "poses", "flat", "fist", "sizing")
+"""Calibration protocols (:mod:`coupled_ik.calibration.protocols`): mold holds (raw counts,
+needs --sensors), known postures for the alignment, flat hand and fist for the regression,
+free motion between flat holds for hand sizing."""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -22,10 +26,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--motion",
-        choices=MOTIONS,
+        choices=MOTIONS + CALIBRATION_MOTIONS,
         default="demo",
         help="hand motion (default: demo, ~17 s of grasps, a decoupled pinch, "
-        "isolated bends, spreads and thumb motion)",
+        "isolated bends, spreads and thumb motion); calibration recordings: molds, poses, "
+        "flat, fist, sizing (see calibration/README.md)",
     )
     p.add_argument(
         "--duration",
@@ -53,6 +58,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--tremor", action="store_true", help="add physiological tremor (8-12 Hz)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument(
+        "--sensors",
+        type=Path,
+        metavar="FILE",
+        help="sensor calibration (.yaml): write its joints as raw counts (raw_<joint>, its "
+        "inverse) instead of angles; required by --motion molds",
+    )
     common.add_model_arguments(p)
 
 
@@ -85,6 +97,17 @@ def make_motion(
         return synth.free_motion(hand, duration=duration, **kw)
     if name == "study":
         return synth.study_protocol(hand, **kw)
+    from coupled_ik.calibration import protocols
+
+    if name == "poses":
+        labels, postures = zip(*protocols.alignment_poses(hand))
+        return protocols.hold_postures(hand, postures, labels=labels, rate=rate)
+    if name == "flat":
+        return protocols.flat_hand(hand, rate=rate)
+    if name == "fist":
+        return protocols.fist(hand, rate=rate)
+    if name == "sizing":
+        return protocols.sizing_motion(hand, duration=duration, rate=rate, seed=seed)
     raise ValueError(name)
 
 
@@ -95,6 +118,9 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.rate > 0 or args.noise_deg < 0:
         raise CoupledIKError("--rate must be > 0 and --noise-deg >= 0")
+    sensors = common.load_sensors(getattr(args, "sensors", None))
+    if args.motion == "molds":
+        return _molds(args, sensors)
     hand = common.load_hand(args)
     glove = common.load_glove(args, hand.side)
     T_palm_glove = common.load_alignment(args, hand.side)
@@ -108,6 +134,12 @@ def run(args: argparse.Namespace) -> int:
         bias=math.radians(args.bias_deg) if args.bias_deg else None,
         seed=args.seed,
     )
+    if args.motion == "poses":
+        from coupled_ik.calibration.protocols import POSE_COLUMN
+
+        cols[POSE_COLUMN] = _pose_numbers(motion)
+    if sensors is not None:
+        cols = _to_counts(cols, sensors)
     write_table(args.output, cols)
     n = len(cols["time"])
     bad = int(n - cols["valid"].sum()) if "valid" in cols else 0
@@ -115,5 +147,56 @@ def run(args: argparse.Namespace) -> int:
         f"wrote {args.output}: {n} frames, {cols['time'][-1]:.1f} s at {args.rate:g} Hz, "
         f"motion {args.motion}, noise {args.noise_deg:g} deg"
         + (f", {bad} frames the glove could not follow (valid = 0)" if bad else "")
+    )
+    return 0
+
+
+def _pose_numbers(motion):
+    """Per frame the number of the held pose (1, 2, ...), -1 outside the holds."""
+    import numpy as np
+
+    pose = np.full(len(motion), -1.0)
+    k = 0
+    for seg in motion.segments:
+        if seg.hold is not None:
+            k += 1
+            pose[motion.mask(*seg.hold)] = float(k)
+    return pose
+
+
+def _to_counts(cols, sensors):
+    """Replace the glove joints the sensor calibration covers by raw counts."""
+    from coupled_ik.drivers.simulated import angles_to_counts
+    from coupled_ik.recordings import raw_column
+
+    out = {}
+    for name, values in cols.items():
+        if name in sensors.maps:
+            out[raw_column(name)] = angles_to_counts(sensors, name, values)
+        else:
+            out[name] = values
+    return out
+
+
+def _molds(args: argparse.Namespace, sensors) -> int:
+    from coupled_ik.calibration.protocols import mold_recording
+    from coupled_ik.errors import CoupledIKError
+    from coupled_ik.recordings import write_table
+
+    if sensors is None:
+        raise CoupledIKError(
+            "--motion molds needs --sensors FILE: the sensor map whose inverse gives the raw "
+            "counts (e.g. calibration/emulator_sensors.yaml)"
+        )
+    # sensor noise as counts: the noise angle over the steepest map of the joints held
+    slopes = [abs(m.coefficients[1]) for j, m in sensors.maps.items() if len(m.coefficients) > 1]
+    noise_counts = math.radians(args.noise_deg) / min(slopes) if slopes and args.noise_deg else 0
+    cols = mold_recording(sensors, rate=args.rate, noise_counts=noise_counts, seed=args.seed)
+    write_table(args.output, cols)
+    n = len(cols["time"])
+    holds = int(cols["hold"].max())
+    print(
+        f"wrote {args.output}: {n} frames, {holds} mold holds of "
+        f"{sum(1 for c in cols if c.startswith('raw_'))} joints, noise {noise_counts:.1f} counts"
     )
     return 0

@@ -1,0 +1,276 @@
+"""Reading calibration recordings of held poses: alignment poses and the regression's flat hand
+and fist.
+
+Alignment recording format (``calibration/README.md``): a recording with
+
+- ``time`` (s) and glove joint columns (rad) or raw sensor columns (counts, converted with a
+  sensor calibration);
+- the known posture as ``true_<hand joint>`` columns (rad), constant within each pose; a
+  digit whose four joints all have a value in a pose takes part in that pose (leave a
+  digit's cells empty where its posture is not known, e.g. only the index on the jig);
+- ``pose``: an integer pose number per frame, negative or empty between poses. Without it, a
+  pose is a contiguous run of frames with the same (finite) known posture.
+
+Per pose the glove readings are summarized by their median (a few bad samples do not move
+it); a pose in which a glove joint moves (10th-90th percentile spread above a limit) is an
+error, as is a posture that changes within a pose.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from coupled_ik.errors import CalibrationError, RecordingError
+from coupled_ik.models import naming
+from coupled_ik.models.naming import DIGITS, HAND_JOINT_KINDS
+from coupled_ik.recordings import (
+    RAW_PREFIX,
+    VALID_COLUMN,
+    Recording,
+    read_recording,
+    true_column,
+)
+
+__all__ = [
+    "POSE_COLUMN",
+    "Pose",
+    "check_radians",
+    "glove_angles",
+    "held_readings",
+    "poses_from_recording",
+]
+
+POSE_COLUMN = "pose"
+_TWO_PI = 2.0 * math.pi
+
+
+def _where(rec: Recording) -> str:
+    return str(rec.path) if rec.path is not None else "<recording>"
+
+
+def check_radians(rec: Recording, names: Sequence[str], what: str = "angles") -> None:
+    """Raise :class:`CalibrationError` naming the file and column when a column of angles
+    has values beyond 2 pi (degrees given where radians are expected)."""
+    for name in names:
+        v = rec[name]
+        finite = v[np.isfinite(v)]
+        if len(finite) and float(np.abs(finite).max()) > _TWO_PI:
+            big = float(np.abs(finite).max())
+            raise CalibrationError(
+                f"{_where(rec)}: column '{name}' has values up to {big:g}, beyond 2 pi: {what} "
+                f"must be in radians (degrees given? {big:g} deg = {math.radians(big):.3f} rad)"
+            )
+
+
+def glove_angles(rec: Recording, sensors=None) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Glove joint angles (rad) from angle columns or raw columns, and a per-frame mask
+    (False: NaN, raw value outside the sensor calibration, or ``valid`` 0).
+
+    Raises:
+        RecordingError: raw columns only and no sensor calibration.
+        CalibrationError: angle columns beyond 2 pi (degrees).
+    """
+    check_radians(rec, rec.glove_joint_names, "glove joint angles")
+    n = len(rec)
+    ok = np.ones(n, dtype=bool)
+    angles = {name: rec[name] for name in rec.glove_joint_names}
+    raw = {name[len(RAW_PREFIX) :]: rec[name] for name in rec.raw_names}
+    if raw:
+        if sensors is None:
+            if not angles:
+                raise RecordingError(
+                    "the recording has raw sensor columns only: give a sensor calibration "
+                    "(--sensors FILE)",
+                    rec.path,
+                )
+        else:
+            converted, in_range = sensors.apply(raw)
+            ok &= np.asarray(in_range, dtype=bool)
+            for k, v in converted.items():
+                angles.setdefault(k, v)
+    if not angles:
+        raise RecordingError("no glove joint columns", rec.path)
+    mat = np.column_stack(list(angles.values()))
+    ok &= np.all(np.isfinite(mat), axis=1)
+    if VALID_COLUMN in rec:
+        ok &= rec[VALID_COLUMN] == 1
+    return angles, ok
+
+
+def held_readings(
+    angles: Mapping[str, np.ndarray],
+    frames: np.ndarray,
+    *,
+    label: str,
+    max_spread_rad: float = math.radians(3.0),
+    min_frames: int = 10,
+) -> dict[str, float]:
+    """Median glove readings (rad) over the frames of one held pose.
+
+    Raises:
+        CalibrationError: fewer than ``min_frames`` frames, or a joint whose 10th-90th
+            percentile spread exceeds ``max_spread_rad`` (the glove moved during the pose).
+    """
+    if len(frames) < min_frames:
+        raise CalibrationError(
+            f"{label}: {len(frames)} valid frame(s), need at least {min_frames} (hold the "
+            "pose longer)"
+        )
+    out = {}
+    for j, v in angles.items():
+        x = v[frames]
+        p10, p50, p90 = np.percentile(x, [10.0, 50.0, 90.0])
+        if p90 - p10 > max_spread_rad:
+            raise CalibrationError(
+                f"{label}: {j} moves during the pose (spread {math.degrees(p90 - p10):.1f} deg "
+                f"between the 10th and 90th percentile, limit {math.degrees(max_spread_rad):.1f}"
+                " deg): hold still and record it again"
+            )
+        out[j] = float(p50)
+    return out
+
+
+@dataclass(frozen=True)
+class Pose:
+    """One held pose of an alignment recording.
+
+    Attributes:
+        label: e.g. ``"poses.csv: pose 2 (t = 1.60-2.60 s)"``.
+        readings: median glove readings (rad) by glove joint.
+        posture: the known hand posture (rad) by hand joint, for ``digits``.
+        digits: the digits whose posture is known in this pose.
+        frames: valid frames used.
+    """
+
+    label: str
+    readings: dict[str, float]
+    posture: dict[str, float]
+    digits: tuple[str, ...]
+    frames: int
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    padded = np.concatenate([[False], mask, [False]])
+    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
+    return list(zip(edges[0::2].tolist(), edges[1::2].tolist()))
+
+
+def poses_from_recording(
+    recording: Recording | str,
+    *,
+    sensors=None,
+    digits: Sequence[str] | None = None,
+    max_spread_rad: float = math.radians(3.0),
+    min_frames: int = 10,
+    trim_s: float = 0.0,
+) -> list[Pose]:
+    """Split an alignment recording (format in the module docstring) into held poses.
+
+    Args:
+        recording: a Recording or a file path.
+        sensors: a sensor calibration for raw columns.
+        digits: use only these digits (default: every digit with a known posture).
+        max_spread_rad: largest 10th-90th percentile spread of a glove joint in a pose.
+        min_frames: fewest valid frames per pose.
+        trim_s: seconds dropped at both ends of each pose.
+
+    Raises:
+        RecordingError: unreadable file, raw columns without a sensor calibration.
+        CalibrationError: no known-posture columns, a posture in degrees, a posture that
+            changes within a pose, a pose with too few frames or with motion in it, no pose.
+    """
+    rec = (
+        recording
+        if isinstance(recording, Recording)
+        else read_recording(recording, allow_extra=(POSE_COLUMN,))
+    )
+    where = _where(rec)
+    if digits is not None:
+        naming.check_digits(digits)
+    true_names = [true_column(j) for j in rec.true_names]
+    if not true_names:
+        raise CalibrationError(
+            f"{where}: no known-posture columns: an alignment recording needs "
+            "'true_<hand joint>' columns (rad) with the posture held in each pose"
+        )
+    check_radians(rec, true_names, "known postures (true_<hand joint>)")
+    angles, ok = glove_angles(rec, sensors)
+    t = rec.time
+    use_digits = [
+        d
+        for d in DIGITS
+        if (digits is None or d in digits)
+        and all(true_column(naming.hand_joint(d, k)) in rec for k in HAND_JOINT_KINDS)
+    ]
+    if not use_digits:
+        raise CalibrationError(
+            f"{where}: no digit has all four known-posture columns "
+            f"(true_<digit>_{{{','.join(HAND_JOINT_KINDS)}}}_joint)"
+            + (f" among {', '.join(digits)}" if digits else "")
+        )
+    cols = {d: [true_column(naming.hand_joint(d, k)) for k in HAND_JOINT_KINDS] for d in use_digits}
+    known = np.column_stack([rec[c] for d in use_digits for c in cols[d]])
+    groups: list[tuple[str, np.ndarray]] = []
+    if POSE_COLUMN in rec:
+        ids = rec[POSE_COLUMN]
+        in_pose = np.isfinite(ids) & (ids >= 0)
+        bad = np.flatnonzero(in_pose & (ids != np.round(ids)))
+        if len(bad):
+            k = int(bad[0])
+            raise CalibrationError(
+                f"{where}: column '{POSE_COLUMN}' at t = {t[k]:g} s is {ids[k]:g}: expected an "
+                "integer pose number (negative or empty between poses)"
+            )
+        for pid in dict.fromkeys(ids[in_pose].astype(int).tolist()):
+            groups.append((f"pose {pid}", np.flatnonzero(in_pose & (ids == pid))))
+    else:
+        any_known = np.any(np.isfinite(known), axis=1)
+        same = np.all(
+            (known[1:] == known[:-1]) | (np.isnan(known[1:]) & np.isnan(known[:-1])), axis=1
+        )
+        boundary = np.concatenate([[True], ~same])
+        starts = np.flatnonzero(boundary)
+        stops = np.append(starts[1:], len(t))
+        number = 0
+        for a, b in zip(starts.tolist(), stops.tolist()):
+            if any_known[a] and b - a > 1:
+                number += 1
+                groups.append((f"pose {number}", np.arange(a, b)))
+    poses = []
+    for name, frames in groups:
+        label = f"{name} (t = {t[frames[0]]:.2f}-{t[frames[-1]]:.2f} s)"
+        if rec.path is not None:
+            label = f"{rec.path.name}: {label}"
+        if trim_s > 0:
+            keep = (t[frames] >= t[frames[0]] + trim_s - 1e-9) & (
+                t[frames] <= t[frames[-1]] - trim_s + 1e-9
+            )
+            frames = frames[keep]
+        pose_digits, posture = [], {}
+        for d in use_digits:
+            block = np.column_stack([rec[c][frames] for c in cols[d]])
+            finite = np.isfinite(block)
+            if not finite.any():
+                continue
+            if not finite.all() or np.any(np.ptp(block, axis=0) > 1e-9):
+                raise CalibrationError(
+                    f"{where}: {label}: the known posture of {d} changes or has gaps within "
+                    "the pose; a pose has one known posture"
+                )
+            pose_digits.append(d)
+            for c, v in zip(cols[d], block[0]):
+                posture[c[len("true_") :]] = float(v)
+        if not pose_digits:
+            continue
+        valid = frames[ok[frames]]
+        readings = held_readings(
+            angles, valid, label=label, max_spread_rad=max_spread_rad, min_frames=min_frames
+        )
+        poses.append(Pose(label, readings, posture, tuple(pose_digits), len(valid)))
+    if not poses:
+        raise CalibrationError(f"{where}: no pose with a known posture")
+    return poses

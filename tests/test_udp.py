@@ -319,6 +319,26 @@ def test_merge_with_silent_secondary_and_channel_conflict():
         MergedSource(primary, ListSource("a", []))
 
 
+def test_read_newest_merges_only_the_newest_and_counts_the_rest():
+    board = ListSource("board", [sample("board", 1.0 + 0.01 * k, k, ["a"], [k]) for k in range(5)])
+    vendor_samples = [
+        sample("vendor", 1.0, 0, ["b"], [0.5], units="rad"),
+        sample("vendor", 1.1, 1, ["b"], [1.5], units="rad"),
+    ]
+    vendor = ListSource("vendor", vendor_samples)
+    merged = MergedSource(board, vendor, stale_after=0.1)
+    merged.open()
+    s, passed = merged.read_newest(0.0)
+    assert passed == 4 and s.sequence == 4 and s.channels == ("a", "b")
+    assert s["a"] == 4 and s["b"] == pytest.approx(0.5 + 0.4) and s.valid  # at t = 1.04
+    assert merged.stats.frames == 5 and board.stats.frames == 5
+    assert merged.read_newest(0.0) == (None, 0)
+    plain = ListSource("p", [sample("p", 0.0, k, ["a"], [k]) for k in range(3)])
+    plain.open()
+    s, passed = plain.read_newest(0.0)
+    assert (s.sequence, passed) == (2, 2) and plain.read_newest(0.0) == (None, 0)
+
+
 def test_board_and_vendor_bridge_merged_live(emulator_exe):
     """The whole glove: F/T counts from the board (pty) + S/B/R angles from a UDP bridge."""
     from coupled_ik.drivers.serial import SerialSource

@@ -157,6 +157,9 @@ def run(args: argparse.Namespace) -> int:
             stats = source.stats
             source.close()
             status.close()
+    if stop.requested and len(table) == 0:
+        status.message(f"stopped ({stop.signal_name}) before any sample arrived; nothing written")
+        return 130
     if stop.requested:
         status.message(f"stopped ({stop.signal_name}); writing {len(table)} samples")
     if len(table) == 0:

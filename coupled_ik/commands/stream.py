@@ -306,14 +306,13 @@ def run(args: argparse.Namespace) -> int:
                         break
                     wait = live.read_timeout(READ_TIMEOUT, t_end, now)
                     if args.every_frame:
-                        sample = source.read(wait)
-                        batch = [] if sample is None else [sample]
+                        sample, passed = source.read(wait), 0
                     else:
-                        batch = source.read_all(wait)
-                    if batch:
-                        received.add(len(batch))
-                        skipped += len(batch) - 1
-                        ls.handle(batch[-1])
+                        sample, passed = source.read_newest(wait)
+                    if sample is not None:
+                        received.add(1 + passed)
+                        skipped += passed
+                        ls.handle(sample)
                     elif source.at_end:
                         break
                     if status.due():

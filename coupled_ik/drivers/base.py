@@ -311,6 +311,16 @@ class GloveSource(ABC):
             out.append(s)
         return out
 
+    def read_newest(self, timeout: float | None = None) -> tuple[GloveSample | None, int]:
+        """The newest sample available now, waiting up to ``timeout`` [s] for the first one,
+        and how many older ones were passed over for it.
+
+        For a consumer slower than the source that wants the least latency: the samples
+        passed over were delivered (counted in ``stats.frames``), not dropped.
+        """
+        batch = self.read_all(timeout)
+        return (batch[-1], len(batch) - 1) if batch else (None, 0)
+
     def samples(
         self,
         duration: float | None = None,

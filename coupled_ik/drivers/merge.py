@@ -222,6 +222,19 @@ class MergedSource(GloveSource):
             stale=tuple(stale),
         )
 
+    def read_newest(self, timeout: float | None = None) -> tuple[GloveSample | None, int]:
+        """The newest primary sample, merged, and how many older ones were passed over.
+
+        Only the newest is merged: a consumer that keeps up by skipping pays nothing for the
+        samples it skips (they count as delivered in ``stats.frames``).
+        """
+        p, skipped = self.primary.read_newest(timeout)
+        if p is None:
+            return None, 0
+        self._drain()
+        self._stats.frames += skipped
+        return self._deliver(self.merge(p)), skipped
+
     def read(self, timeout: float | None = None) -> GloveSample | None:
         """The next primary sample, merged; None when the primary has none in time."""
         p = self.primary.read(timeout)

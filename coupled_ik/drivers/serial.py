@@ -111,6 +111,7 @@ class SerialSource(GloveSource):
         self.serial_options = dict(serial_options or {})
 
         self.info: DeviceInfo | None = None
+        self._channels_cache: tuple[DeviceInfo | None, tuple[str, ...]] | None = None
         self._port = None
         self._open = False
         self._decoder = FrameDecoder()
@@ -141,8 +142,12 @@ class SerialSource(GloveSource):
     @property
     def channels(self) -> tuple[str, ...]:
         """Channel names of the samples (glove joint names), from INFO or the default map."""
-        names = self.info.channels if self.info else DEFAULT_CHANNEL_MAP
-        return tuple(channel_joint_name(c) for c in names)
+        info = self.info
+        cached = self._channels_cache
+        if cached is None or cached[0] is not info:  # once per INFO reply, not per frame
+            names = info.channels if info else DEFAULT_CHANNEL_MAP
+            cached = self._channels_cache = (info, tuple(channel_joint_name(c) for c in names))
+        return cached[1]
 
     def open(self) -> None:
         """Open the port, read the channel map, set the rate.

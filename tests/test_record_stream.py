@@ -146,6 +146,21 @@ def test_record_survives_an_unplugged_board(emulator_exe, tmp_path):
     assert np.sum(rec.time > rec.time[0] + 1.0) > 50  # it went on recording afterwards
 
 
+def test_record_reports_a_silent_board_and_keeps_its_data_when_giving_up(emulator_exe, tmp_path):
+    out = tmp_path / "rec.csv"
+    with Emulator(emulator_exe, "--rate", "0", "--waveform", "ramp", "--mute-after", "100") as emu:
+        r = run_cli("record", "--port", emu.path, "-o", str(out), "--rate", "200",
+                    "--give-up", "1.5", "--duration", "20")  # fmt: skip
+    assert r.returncode == 2  # the user's --give-up: an error, after saving what came
+    assert "no frame for" in r.stderr  # the silence, reported while it lasted
+    assert "giving up" in r.stderr and "Traceback" not in r.stderr
+    device = next(ln for ln in r.stdout.splitlines() if "device:" in ln)
+    assert "silences 0" not in device
+    rec = read_recording(out)
+    assert len(rec) == 100 == summary_count(r.stdout)
+    assert_ramp(rec)
+
+
 # ---------------------------------------------------------------------------------------------
 # stream
 
@@ -255,6 +270,31 @@ def test_stream_publishes_the_expected_hand_joints(emulator_exe, tmp_path, postu
     assert len(solved) == len(msgs) and np.sum(solved["valid"]) == len(valid)
     assert {"converged", "iterations", "index_tip_error", "latency"} <= set(solved.names)
     np.testing.assert_allclose(solved[names[5]][solved["valid"] == 1], q[:, 5])
+
+
+def test_stream_ctrl_c_writes_the_solved_frames(tmp_path):
+    out, summary_path = tmp_path / "solved.csv", tmp_path / "summary.json"
+    proc = subprocess.Popen(
+        cli("stream", "--port", "sim:grasp", "--sensors", str(SENSORS), "--no-udp",
+            "-o", str(out), "--summary-json", str(summary_path)),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+    )  # fmt: skip
+    try:
+        ready, _, _ = select.select([proc.stderr], [], [], 60.0)
+        assert ready and "streaming sim:grasp" in proc.stderr.readline()
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, stderr
+    assert "stopped (SIGINT)" in stderr and "Traceback" not in stderr
+    summary = json.loads(summary_path.read_text())
+    solved = read_table(out)
+    assert len(solved) == summary["solved"] + summary["invalid"] > 50  # 100 Hz for ~1 s
+    assert summary["solved"] > 0.9 * len(solved) and np.all(np.diff(solved.time) > 0)
+    assert [p.name for p in sorted(tmp_path.iterdir())] == ["solved.csv", "summary.json"]
 
 
 def test_stream_replay_matches_solve(tmp_path):

@@ -10,7 +10,7 @@
 #
 # A benchmark is a module benchmarks/<name>.py with a --quick option; add yours to BENCHMARKS.
 
-BENCHMARKS ?= speed stream_latency accuracy
+BENCHMARKS ?= speed stream_latency accuracy drift
 KDL_PYTHON ?= /usr/bin/python3
 BENCH_STAMP := $(VENV)/.bench-installed
 

@@ -225,11 +225,13 @@ class HandFitResult:
         mode: ``"digit"`` or ``"segment"``.
         estimates: one :class:`ScaleEstimate` per factor.
         correlation: correlation matrix of the factors (in ``estimates`` order).
-        tip_rms_m, tip_max_m: per digit, fingertip position residual over the frames used (m).
-        flexion_rms_rad: per digit, RMS residual of the fingertip flexion angle (rad).
+        tip_rms_m, tip_max_m: per digit, fingertip position residual over the inlier frames
+            used (m).
+        flexion_rms_rad: per digit, RMS residual of the fingertip flexion angle (rad), inliers.
         tip_rms_base_m: per digit, the position residual of the base profile (m).
         frames: per digit, frames used.
-        outlier_frames: per digit, frames whose residual exceeds 5 sigma.
+        outlier_frames: per digit, frames whose residual exceeds 5 sigma (RMS over their
+            components), left out of the residual statistics.
         sigma_position_m: the position sigma the fit used.
     """
 
@@ -760,13 +762,17 @@ def fit_hand_scales(
         # k factors whose residuals are those of the postures re-solved at each trial
         s, q = _fit_factors(prob, q1, bounds=(lo_s, hi_s), robust=robust)
         r = prob.evaluate(s, q, jacobian=False)
-        pos = np.linalg.norm(r[:, :3] / inv_sigma[:3], axis=1)
+        # residuals over the inlier frames (an outlier: beyond 5 sigma, counted apart)
+        chi = np.sqrt(np.mean(r[:, inv_sigma > 0] ** 2, axis=1))
+        inlier = chi <= 5.0
+        if not inlier.any():
+            inlier[:] = True
+        outliers[d] = int(np.sum(~inlier))
+        pos = np.linalg.norm(r[:, :3] / inv_sigma[:3], axis=1)[inlier]
         tip_rms[d] = float(np.sqrt(np.mean(pos**2)))
         tip_max[d] = float(pos.max())
-        flex = r[:, 3] / inv_sigma[3] if inv_sigma[3] > 0 else np.zeros(n)
+        flex = r[inlier, 3] / inv_sigma[3] if inv_sigma[3] > 0 else np.zeros(1)
         flex_rms[d] = float(np.sqrt(np.mean(flex**2)))
-        chi = np.sqrt(np.mean(r[:, inv_sigma > 0] ** 2, axis=1))
-        outliers[d] = int(np.sum(chi > 5.0))
         frames[d] = n
         factors[d] = s
         covs[d] = _factor_covariance(prob, s, q, robust)

@@ -423,12 +423,12 @@ def _hand(args: argparse.Namespace) -> int:
         )
         if given
     ]
+    if args.breadth is not None and args.length is None:
+        raise CoupledIKError("--breadth needs --length")
     if len(bases) > 1:
         raise CoupledIKError(f"give one base profile, not {' and '.join(bases)}")
     if not bases and args.from_recording is None:
         raise CoupledIKError("give --hmct FILE, --length L [--breadth B] or --from-recording REC")
-    if args.breadth is not None and args.length is None:
-        raise CoupledIKError("--breadth needs --length")
     _check_metres(args.length, "--length")
     _check_metres(args.breadth, "--breadth")
     if args.hmct is not None:

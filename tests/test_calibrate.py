@@ -1,0 +1,491 @@
+"""Calibration routines and ``coupled-ik calibrate`` end to end, on simulated data with known
+truths (real models, real solvers, no mocks).
+
+Tolerances (stated once, checked below):
+- hand size: every per-digit scale factor within 0.01 of the truth from 8 s of free motion
+  between flat holds, with 0.3 deg sensor noise and 3 % of the frames corrupted by 20 deg;
+- sensors: the fitted raw -> angle maps within 0.1 deg of the true maps over the molds'
+  range, 2 counts of noise and 2 % garbage samples (uniform 0..4095);
+- alignment: within 1 mm and 0.5 deg of the true T_palm_glove from six known poses with
+  0.2 deg sensor noise, one pose's posture mislabelled for one digit (left out).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+
+import numpy as np
+import pytest
+import yaml
+
+from coupled_ik import synth
+from coupled_ik.calibration import defaults, protocols
+from coupled_ik.calibration.alignment import estimate_alignment, load_alignment
+from coupled_ik.calibration.hand import (
+    UnidentifiedScaleWarning,
+    digit_fingertip_frames,
+    fit_hand_from_recording,
+)
+from coupled_ik.calibration.poses import poses_from_recording
+from coupled_ik.calibration.sensors import JointMap, SensorCalibration, calibrate_sensors
+from coupled_ik.cli import main
+from coupled_ik.ik.regression import RegressionCalibration
+from coupled_ik.models.glove import GloveModel, default_alignment
+from coupled_ik.models.hand import HandModel, HandProfile
+from coupled_ik.models.naming import DIGITS, GLOVE_JOINT_NAMES
+from coupled_ik.recordings import Recording, read_recording, read_table, write_table
+
+CAL = defaults.CALIBRATION_DIR
+EXAMPLES = CAL / "examples"
+EMULATOR = CAL / "emulator_sensors.yaml"
+
+
+def rotation_error_deg(A, B) -> float:
+    R = A[:3, :3].T @ B[:3, :3]
+    return math.degrees(math.acos(np.clip((np.trace(R) - 1) / 2, -1, 1)))
+
+
+def translation_error_mm(A, B) -> float:
+    return 1000 * float(np.linalg.norm(A[:3, 3] - B[:3, 3]))
+
+
+@pytest.fixture(scope="module")
+def glove():
+    return GloveModel.default()
+
+
+def as_recording(cols) -> Recording:
+    return Recording(cols["time"], {k: v for k, v in cols.items() if k != "time"})
+
+
+# --- hand size -------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_scaled_digit_kinematics_match_the_hand_model(side):
+    profile = HandProfile.default(side)
+    model = HandModel.from_profile(profile)
+    q = np.random.default_rng(0).uniform(model.lower, model.upper, (4, 20))
+    scaled = defaults.scaled_digits(profile, {"index": 1.1, "thumb": 0.9}, "scaled")
+    scaled_model = HandModel.from_profile(scaled)
+    for k, d in enumerate(DIGITS):
+        qd = q[:, 4 * k : 4 * k + 4]
+        f = {"index": 1.1, "thumb": 0.9}.get(d, 1.0)
+        ours = digit_fingertip_frames(profile, d, qd, f)
+        for i in range(len(q)):
+            np.testing.assert_allclose(ours[i], scaled_model.fingertip_frames(q[i])[d], atol=1e-12)
+
+
+def test_hand_scale_factors_recovered_from_free_motion(glove):
+    truth = {"thumb": 1.06, "index": 0.92, "middle": 1.1, "ring": 0.96, "little": 1.15}
+    hand = HandModel.from_profile(defaults.scaled_digits(HandProfile.default(), truth, "t"))
+    T = default_alignment()
+    motion = protocols.sizing_motion(hand, duration=8.0, rate=50.0, seed=7)
+    cols = synth.simulate_recording(hand, glove, T, motion, noise=math.radians(0.3), seed=8)
+    rng = np.random.default_rng(9)
+    bad = rng.random(len(motion)) < 0.03  # glitches: 20 deg on a flexion sensor
+    for j in GLOVE_JOINT_NAMES:
+        if j.endswith(("_f_joint", "_bend_joint")):
+            cols[j][bad] += math.radians(20.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnidentifiedScaleWarning)
+        result = fit_hand_from_recording(as_recording(cols), glove, T, HandProfile.default())
+    errors = {d: result.factors[d] - truth[d] for d in DIGITS}
+    assert max(abs(e) for e in errors.values()) < 0.01, errors
+    for e in result.estimates:
+        assert e.identified and e.posterior_sd < 0.02
+    for d in DIGITS:  # the fitted model reaches the tips; the published one does not
+        assert result.tip_rms_m[d] < 0.0015
+    assert max(result.tip_rms_base_m.values()) > 0.004
+    assert "index" in result.report() and "post. SD" in result.report()
+
+
+def test_a_finger_held_bent_does_not_identify_its_length(glove):
+    """Joints away from their limits: any length near the truth reaches the tips (a planar
+    three-link finger matches a tip position and pitch with any plausible lengths), and the
+    fit says so instead of reporting a number it does not know."""
+    hand = HandModel.from_profile(
+        defaults.scaled_digits(HandProfile.default(), {"index": 1.05}, "t")
+    )
+    bent = []
+    for deg in ((40, 60, 40), (50, 70, 45), (35, 80, 50), (55, 65, 40)):
+        q = np.zeros(20)
+        q[[5, 6, 7]] = np.radians(deg)
+        q[4] = math.radians(5)
+        bent.append(q)
+    motion = protocols.hold_postures(hand, bent, hold_s=0.5, move_s=0.4, rate=50.0)
+    keep = np.all(motion.q[:, 5:8] > math.radians(30), axis=1)  # only the bent frames
+    cols = synth.simulate_recording(hand, glove, default_alignment(), motion)
+    rec = as_recording({k: v[keep] for k, v in cols.items()})
+    with pytest.warns(UnidentifiedScaleWarning, match="index"):
+        result = fit_hand_from_recording(rec, glove, None, None, digits=["index"])
+    (e,) = result.estimates
+    assert not e.identified and e.posterior_sd > 0.08  # prior 0.1: next to nothing learned
+    assert "not identified" in result.report()
+    assert result.tip_rms_m["index"] < 0.0005  # the tips are reached all the same
+
+
+def test_a_straight_finger_identifies_its_length_but_not_the_segments(glove):
+    hand = HandModel.from_profile(
+        defaults.scaled_digits(HandProfile.default(), {"index": 1.1}, "t")
+    )
+    motion = protocols.flat_hand(hand, duration=1.0, rate=50.0)
+    rec = as_recording(synth.simulate_recording(hand, glove, default_alignment(), motion))
+    digit = fit_hand_from_recording(rec, glove, None, None, digits=["index"])
+    assert abs(digit.factors["index"] - 1.1) < 0.005 and digit.estimates[0].identified
+    with pytest.warns(UnidentifiedScaleWarning):
+        seg = fit_hand_from_recording(rec, glove, None, None, digits=["index"], mode="segment")
+    assert len(seg.unidentified) >= 2
+    assert seg.max_abs_correlation() > 0.5  # only their length-weighted sum is known
+
+
+# --- sensors ---------------------------------------------------------------------------------
+
+
+def perturbed_emulator_map(seed=0) -> SensorCalibration:
+    """The emulator's maps with each joint's gain off by up to 5 % and offset by up to 3 deg."""
+    base = SensorCalibration.from_yaml(EMULATOR)
+    rng = np.random.default_rng(seed)
+    maps = {}
+    for j, m in base.maps.items():
+        c0, c1 = m.coefficients
+        c1 *= 1 + rng.uniform(-0.05, 0.05)
+        c0 += math.radians(rng.uniform(-3, 3))
+        maps[j] = dataclasses.replace(m, coefficients=(c0, c1))
+    return SensorCalibration(maps, range_margin=0.0)
+
+
+def map_error_deg(fitted: JointMap, truth: JointMap) -> float:
+    x = np.linspace(*fitted.raw_range, 200)
+    return math.degrees(float(np.max(np.abs(fitted(x) - truth(x)))))
+
+
+def test_sensor_maps_recovered_from_mold_recording(tmp_path):
+    truth = perturbed_emulator_map()
+    cols = protocols.mold_recording(
+        truth,
+        molds_deg={"f": (40, 60, 80, 100, 120, 140), "t": (-60, -30, 0, 25, 50, 70)},
+        rate=100.0,
+        noise_counts=2.0,
+        outlier_fraction=0.02,
+        seed=3,
+    )  # T up to 70 deg: the perturbed maps would saturate the 12-bit ADC at 80
+    path = tmp_path / "molds.csv"
+    write_table(path, cols)
+    cal = calibrate_sensors([path])
+    assert set(cal.joint_names) == set(truth.joint_names)
+    errors = {j: map_error_deg(cal.maps[j], truth.maps[j]) for j in cal.joint_names}
+    assert max(errors.values()) < 0.1, errors
+    # through the command: same numbers in the file, the report in degrees
+    out = tmp_path / "out"
+    assert main(["calibrate", "sensors", str(path), "-o", str(out)]) == 0
+    saved = SensorCalibration.from_yaml(out / "sensors.yaml")
+    for j in cal.joint_names:
+        np.testing.assert_allclose(saved.maps[j].coefficients, cal.maps[j].coefficients)
+
+
+# --- alignment -------------------------------------------------------------------------------
+
+
+def pose_columns(glove, T, noise_deg=0.2, seed=0):
+    hand = HandModel.default()
+    labels, postures = zip(*protocols.alignment_poses(hand))
+    motion = protocols.hold_postures(hand, postures, labels=labels, rate=25.0)
+    return protocols.pose_recording(
+        hand, glove, T, motion, noise=math.radians(noise_deg), seed=seed
+    )
+
+
+def test_alignment_recovered_from_known_poses_with_a_mislabelled_one(glove, tmp_path):
+    truth = defaults.example_alignment()
+    cols = pose_columns(glove, truth)
+    # pose 3's index is labelled straight, but the glove saw it bent 45 deg at the MCP
+    in3 = cols["pose"] == 3
+    cols["true_index_proximal_joint"][in3] = 0.0
+    path = tmp_path / "poses.csv"
+    write_table(path, cols)
+    poses = poses_from_recording(path)
+    assert len(poses) == 6 and all(p.digits == DIGITS for p in poses)
+    hand = HandModel.default()
+    A = [hand.fingertip_frames(p.posture)[d] for p in poses for d in p.digits]
+    B = [glove.fingertip_frames(p.readings)[d] for p in poses for d in p.digits]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = estimate_alignment(np.stack(A), np.stack(B), sigma_position_m=0.002)
+    assert any("pose" in str(w.message) or "pair" in str(w.message) for w in caught)
+    assert 11 in result.outliers  # pose 3 (index 2), index finger (digit 1): 2 * 5 + 1
+    assert translation_error_mm(result.T_palm_glove, truth) < 1.0
+    assert rotation_error_deg(result.T_palm_glove, truth) < 0.5
+    # the command: same estimate, written, residual table in mm and deg
+    out = tmp_path / "out"
+    assert main(["calibrate", "alignment", str(path), "-o", str(out)]) == 0
+    T = load_alignment(out / "alignment.yaml")
+    assert translation_error_mm(T, truth) < 1.0 and rotation_error_deg(T, truth) < 0.5
+
+
+def test_alignment_from_the_paper_procedure_uses_the_digits_given(glove, tmp_path, capsys):
+    cols = pose_columns(glove, defaults.example_alignment(), noise_deg=0.0)
+    path = tmp_path / "poses.csv"
+    write_table(path, cols)
+    out = tmp_path / "out"
+    assert main(["calibrate", "alignment", str(path), "--digits", "index", "-o", str(out)]) == 0
+    text = capsys.readouterr()
+    assert "from 6 fingertip pair(s)" in text.out and "thumb" not in text.out.split("pair ")[-1]
+
+
+# --- bad input: exit 2, a message naming the problem, nothing written --------------------------
+
+
+def mold_cols(**kw):
+    return protocols.mold_recording(
+        SensorCalibration.from_yaml(EMULATOR), joints=["index_f_joint"], **kw
+    )
+
+
+def corrupt(name):
+    """Recordings that each calibration must refuse, with the expected message."""
+    if name == "too few samples":
+        return "sensors", mold_cols(hold_s=0.1, rate=50.0), "need at least 10"
+    if name == "mold recording with motion":
+        cols = mold_cols(noise_counts=0.0, outlier_fraction=0.0)
+        hold2 = cols["hold"] == 2
+        cols["raw_index_f_joint"][hold2] += np.linspace(0, 300, hold2.sum()).round()
+        return "sensors", cols, "the glove moved during the hold"
+    if name == "hold spread too large":
+        cols = mold_cols(noise_counts=0.0, outlier_fraction=0.0)
+        hold3 = cols["hold"] == 3
+        rng = np.random.default_rng(0)
+        cols["raw_index_f_joint"][hold3] += rng.normal(0, 150, hold3.sum()).round()
+        return "sensors", cols, "exceeds the limit"
+    if name == "unknown joint":
+        cols = mold_cols()
+        cols["raw_index_x_joint"] = cols.pop("raw_index_f_joint")
+        return "sensors", cols, "'index_x_joint' is not a glove joint"
+    if name == "mold angles in degrees":
+        cols = mold_cols()
+        cols["mold_index_f_joint"] = np.degrees(cols["mold_index_f_joint"])
+        return "sensors", cols, "must be in radians"
+    if name == "posture in degrees":
+        cols = pose_columns(GloveModel.default(), default_alignment(), noise_deg=0.0)
+        cols["true_index_middle_joint"] = np.degrees(cols["true_index_middle_joint"])
+        return "alignment", cols, "column 'true_index_middle_joint'.*radians"
+    if name == "motion during a pose":
+        cols = pose_columns(GloveModel.default(), default_alignment(), noise_deg=0.0)
+        in2 = cols["pose"] == 2
+        cols["index_bend_joint"][in2] += np.linspace(0, 0.3, in2.sum())
+        return "alignment", cols, "index_bend_joint moves during the pose"
+    if name == "glove angles in degrees":
+        cols = protocols.flat_hand(HandModel.default(), rate=25.0)
+        cols = synth.simulate_recording(
+            HandModel.default(), GloveModel.default(), default_alignment(), cols
+        )
+        cols["index_f_joint"] = np.degrees(cols["index_f_joint"])
+        return "hand", cols, "column 'index_f_joint'.*radians"
+    raise AssertionError(name)
+
+
+BAD_INPUTS = [
+    "too few samples",
+    "mold recording with motion",
+    "hold spread too large",
+    "unknown joint",
+    "mold angles in degrees",
+    "posture in degrees",
+    "motion during a pose",
+    "glove angles in degrees",
+]
+
+
+@pytest.mark.parametrize("name", BAD_INPUTS)
+def test_bad_input_exits_2_and_writes_nothing(name, tmp_path, capsys):
+    kind, cols, message = corrupt(name)
+    rec = tmp_path / "rec.csv"
+    write_table(rec, cols)
+    out = tmp_path / "out"
+    args = {
+        "sensors": ["calibrate", "sensors", str(rec)],
+        "alignment": ["calibrate", "alignment", str(rec)],
+        "hand": ["calibrate", "hand", "--from-recording", str(rec)],
+    }[kind]
+    assert main([*args, "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "coupled-ik calibrate: error:" in err and "Traceback" not in err
+    import re
+
+    assert re.search(message, err), err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["hand", "--length", "180"], "expected metres.*millimetres"),
+        (["hand", "--breadth", "0.08"], "--breadth needs --length"),
+        (["hand"], "give --hmct FILE"),
+        (["hand", "--length", "0.18", "--hmct", "x.yaml"], "one base profile"),
+        (["sensors", str(EXAMPLES / "molds.csv"), "--max-residual-deg", "0.001"], "unusable"),
+        (
+            ["alignment", str(EXAMPLES / "poses.csv"), "--max-residual-mm", "0.01"],
+            "unusable fit: RMS fingertip position residual",
+        ),
+        (
+            [
+                "regression",
+                "--flat",
+                str(EXAMPLES / "flat.csv"),
+                "--fist",
+                str(EXAMPLES / "flat.csv"),
+            ],
+            "differs by only",
+        ),
+        (
+            [
+                "regression",
+                "--flat",
+                str(EXAMPLES / "flat.csv"),
+                "--fist",
+                str(EXAMPLES / "fist.csv"),
+                "--hold-s",
+                "0.1",
+            ],
+            "need at least 10",
+        ),
+        (["sensors", str(EXAMPLES / "poses.csv")], "no raw sensor columns|unknown column"),
+    ],
+)
+def test_bad_options_and_unusable_fits_exit_2(args, message, tmp_path, capsys):
+    import re
+
+    out = tmp_path / "out"
+    assert main(["calibrate", *args, "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert re.search(message, err), err
+    assert not out.exists()
+
+
+def test_hand_fit_with_a_wrong_alignment_is_unusable(tmp_path, capsys):
+    wrong = tmp_path / "wrong.yaml"
+    T = default_alignment()
+    T[:3, 3] += [0.0, 0.010, 0.0]  # the glove assumed 10 mm further from the back of the hand
+    from coupled_ik.calibration.alignment import save_alignment
+
+    save_alignment(wrong, T)
+    out = tmp_path / "out"
+    args = ["calibrate", "hand", "--from-recording", str(EXAMPLES / "sizing.csv")]
+    code = main([*args, "--alignment", str(wrong), "--digits", "index", "-o", str(out)])
+    assert code == 2
+    assert "unusable fit" in capsys.readouterr().err and not out.exists()
+
+
+# --- the committed files ---------------------------------------------------------------------
+
+
+def test_default_profiles_are_current_and_load(tmp_path):
+    defaults.write_defaults(tmp_path)
+    defaults.write_example_truths(tmp_path / "examples")
+    for side in ("right", "left"):
+        name = f"alignment_{side}.yaml"
+        np.testing.assert_allclose(load_alignment(CAL / name), load_alignment(tmp_path / name))
+        np.testing.assert_allclose(load_alignment(CAL / name), default_alignment(side))
+    a = RegressionCalibration.load(CAL / "regression_default.yaml")
+    b = RegressionCalibration.load(tmp_path / "regression_default.yaml")
+    for key in ("bend_flat", "bend_fist", "split_flat", "q_fist"):
+        x, y = getattr(a, key), getattr(b, key)
+        assert x.keys() == y.keys()
+        np.testing.assert_allclose([x[k] for k in x], [y[k] for k in x], atol=1e-9)
+    sensors = SensorCalibration.from_yaml(EMULATOR)
+    assert {j for j in sensors.joint_names} == {
+        j for j in GLOVE_JOINT_NAMES if j.endswith(("_f_joint", "_t_joint"))
+    }
+    np.testing.assert_allclose(
+        load_alignment(EXAMPLES / "true_alignment.yaml"),
+        load_alignment(tmp_path / "examples" / "true_alignment.yaml"),
+    )
+    assert HandProfile.load(EXAMPLES / "true_hand.yaml") == HandProfile.load(
+        tmp_path / "examples" / "true_hand.yaml"
+    )
+
+
+def test_committed_examples_calibrate_and_recover_their_truths(tmp_path, capsys):
+    out = tmp_path / "profiles"
+    e = EXAMPLES
+    assert main(["calibrate", "sensors", str(e / "molds.csv"), "-o", str(out)]) == 0
+    fitted = SensorCalibration.from_yaml(out / "sensors.yaml")
+    truth = SensorCalibration.from_yaml(EMULATOR)
+    assert max(map_error_deg(fitted.maps[j], truth.maps[j]) for j in truth.joint_names) < 0.1
+
+    assert main(["calibrate", "alignment", str(e / "poses.csv"), "-o", str(out)]) == 0
+    T = load_alignment(out / "alignment.yaml")
+    T_true = load_alignment(e / "true_alignment.yaml")
+    assert translation_error_mm(T, T_true) < 1.0 and rotation_error_deg(T, T_true) < 0.5
+
+    # the sizing example is simulated with the nominal alignment (the default)
+    assert (
+        main(["calibrate", "hand", "--from-recording", str(e / "sizing.csv"), "-o", str(out)]) == 0
+    )
+    text = capsys.readouterr().out
+    assert "post. SD" in text and "tip RMS [mm]" in text
+    fitted_hand = HandProfile.load(out / "hand.yaml")
+    header = (out / "hand.yaml").read_text().splitlines()[0]
+    assert header.startswith("# coupled_ik hand profile")
+    base = HandProfile.default()
+    for d, f in defaults.EXAMPLE_HAND_FACTORS.items():
+        ratio = fitted_hand.digits[d].proximal / base.digits[d].proximal
+        assert abs(ratio - f) < 0.01, (d, ratio, f)
+
+    args = ["calibrate", "regression", "--flat", str(e / "flat.csv"), "--fist", str(e / "fist.csv")]
+    assert main([*args, "-o", str(out)]) == 0
+    reg = RegressionCalibration.load(out / "regression.yaml")
+    default = RegressionCalibration.load(CAL / "regression_default.yaml")
+    for d in DIGITS:
+        assert abs(reg.bend_fist[d] - default.bend_fist[d]) < math.radians(0.5)
+
+    # the fitted profile drives `coupled-ik solve`: joint errors on the sizing recording
+    # drop against the published model's
+    errors = {}
+    for label, extra in (("default", []), ("fitted", ["--hand", str(out / "hand.yaml")])):
+        solved = tmp_path / f"solved_{label}.csv"
+        args = ["solve", str(e / "sizing.csv"), *extra, "-o", str(solved), "--no-progress"]
+        assert main(args) == 0
+        res = read_table(solved)
+        flex = [n for n in res.names if n.endswith(("_proximal_joint", "_middle_joint"))]
+        flex = [n for n in flex if not n.startswith(("true_", "thumb"))]
+        errors[label] = np.degrees(
+            np.sqrt(np.nanmean([(res[n] - res["true_" + n]) ** 2 for n in flex]))
+        )
+    assert errors["fitted"] < 0.7 * errors["default"], errors
+
+
+def test_hmct_and_hand_size_profiles(tmp_path, capsys):
+    hmct = tmp_path / "handcalib.yaml"
+    hmct.write_text(
+        yaml.safe_dump(
+            {
+                "link_lengths": {
+                    "index": {"proximal": 0.0424, "middle": 0.0259, "distal": 0.0253},
+                    "thumb": {"proximal": 0.0416, "middle": 0.0252, "distal": 0.0387},
+                }
+            }
+        )
+    )
+    out = tmp_path / "out"
+    assert main(["calibrate", "hand", "--hmct", str(hmct), "-o", str(out), "--name", "a.yaml"]) == 0
+    assert HandProfile.load(out / "a.yaml").digits["index"].proximal == pytest.approx(0.0424)
+    assert (
+        main(["calibrate", "hand", "--length", "0.171", "--breadth", "0.08", "-o", str(out)]) == 0
+    )
+    p = HandProfile.load(out / "hand.yaml")
+    assert p.digits["middle"].proximal == pytest.approx(0.0495 * 0.171 / 0.19)
+    assert "proximal" in capsys.readouterr().out
+
+
+def test_simulated_raw_recording_reads_back_as_counts(tmp_path):
+    path = tmp_path / "raw.csv"
+    args = ["simulate", "--motion", "flat", "--sensors", str(EMULATOR), "--rate", "25"]
+    assert main([*args, "-o", str(path)]) == 0
+    rec = read_recording(path)
+    assert "raw_index_f_joint" in rec and "index_f_joint" not in rec
+    assert np.all(rec["raw_index_f_joint"] == np.round(rec["raw_index_f_joint"]))
+    assert len(read_table(path)) > 40

@@ -12,13 +12,16 @@ rate under test; a vendor bridge (a thread here) sends the same motion's S, B an
 reads the board, merges the vendor data, calibrates, solves with CoupledSolver and publishes
 ``hand_joints`` datagrams that a client (another thread) receives on 127.0.0.1.
 
-Per emulator rate it records what the command reports (``--summary-json``): samples received
-and solved, skipped (the solver was behind and took the newest), lost by the driver (sequence
-gaps), invalid, and the latency from the sample's arrival on the host to the datagram's
-``sendto`` (p50, p99). The client adds the latency from the sample's measurement time (the
-board's clock mapped onto the host's; the emulator stamps frames with ``CLOCK_MONOTONIC``,
-``--absolute-time``) to the datagram's arrival. A rate is *sustained without loss* when no
-frame was lost and every sample was solved and published (none skipped).
+Per emulator rate and catch-up policy (``default``: ``--max-lag 0.02``, solve in order, skip
+to the newest when 20 ms behind; ``newest``: ``--max-lag 0``; ``every``: ``--every-frame``) it
+records what the command reports (``--summary-json``): samples received and solved, skipped
+(the solver was behind), lost by the driver (sequence gaps), invalid, and the latency from
+the sample's arrival on the host to the datagram's ``sendto`` (p50, p99). The client adds
+the latency from the sample's measurement time (the board's clock mapped onto the host's;
+the emulator stamps frames with ``CLOCK_MONOTONIC``, ``--absolute-time``) to the datagram's
+arrival. A rate is *sustained without loss* when no
+frame was lost and every sample was solved and published (none skipped); in ``every`` mode
+also when the latency p99 stays bounded (no growing backlog).
 
 The bridge starts with the first datagram of the command, so the two halves of the motion are
 a few milliseconds apart, as the real board and vendor software would be. The machine is
@@ -63,9 +66,10 @@ SIZES = {
     "full": {"rates": (100, 250, 500, 750, 1000, 1500, 2000), "duration": 8.0},
     "quick": {"rates": (100, 1000), "duration": 3.0},
 }
-MODES = ("latest", "every")
-"""``latest``: the command's default (solve the newest sample, skip older ones waiting);
-``every``: ``--every-frame`` (solve every sample; a backlog grows when the solver is slow)."""
+MODES = {"default": [], "newest": ["--max-lag", "0"], "every": ["--every-frame"]}
+"""Catch-up policies of ``stream``: ``default`` (``--max-lag 0.02``: in order, skip to the
+newest when the waiting samples span more than 20 ms), ``newest`` (always the newest, skip the
+others waiting), ``every`` (every sample; a backlog grows when the solver is slow)."""
 KEEPS_UP_P99_S = 0.025
 """In ``every`` mode a rate is sustained when latency p99 stays below this (no backlog)."""
 
@@ -244,7 +248,7 @@ def run_rate(emulator: Path, rate: int, duration: float, work: Path, mode: str) 
         "--sensors", str(SENSORS), "--udp-vendor", f"127.0.0.1:{vendor_port}",
         "--udp", f"127.0.0.1:{client.port}", "--duration", str(duration),
         "--summary-json", str(summary_path), "--status-interval", "0",
-    ] + (["--every-frame"] if mode == "every" else [])  # fmt: skip
+    ] + MODES[mode]  # fmt: skip
     try:
         r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=duration + 120)
     finally:
@@ -329,12 +333,12 @@ def headline(rows: list[dict]) -> dict:
         ok = [r["rate_hz"] for r in rows if r["no_loss"] and r["mode"] == mode]
         return max(ok) if ok else None
 
-    latest = [r for r in rows if r["mode"] == "latest"]
-    at_1k = next((r for r in latest if r["rate_hz"] == 1000), None)
-    at_100 = next((r for r in latest if r["rate_hz"] == 100), None)
+    default = [r for r in rows if r["mode"] == "default"]
+    at_1k = next((r for r in default if r["rate_hz"] == 1000), None)
+    at_100 = next((r for r in default if r["rate_hz"] == 100), None)
     return {
-        "highest_rate_no_loss_hz": best("every"),
-        "highest_rate_no_skip_latest_hz": best("latest"),
+        "highest_rate_no_loss_hz": best("default"),
+        "highest_rate_no_loss_by_mode_hz": {m: best(m) for m in MODES},
         "tested_rates_hz": sorted({r["rate_hz"] for r in rows}),
         "latency_at_100hz_ms": None
         if at_100 is None
@@ -370,19 +374,21 @@ def write_results(out: Path, meta: dict, rows: list[dict]) -> None:
         "*latency*: the command's own measure, sample arrival on the host to the datagram's "
         "`sendto`. *glove-to-client*: the sample's measurement time (the emulator's "
         "CLOCK_MONOTONIC stamp, mapped by the driver) to the datagram's arrival at the client. "
-        "*skipped*: samples not solved because a newer one was waiting (the solver was behind; "
-        "the default policy solves the newest). *invalid*: samples before the vendor's first "
-        "datagram (stale vendor data). *no loss*: nothing lost by the driver or on UDP, and "
-        "every sample solved; in `every` mode (`--every-frame`) also the board's rate "
-        f"received (98 %) and latency p99 below {KEEPS_UP_P99_S * 1e3:.0f} ms: the solver "
-        "keeps up, no backlog grows.",
+        "*mode*: the catch-up policy: `default` (`--max-lag 0.02`: in order, skip to the "
+        "newest when the samples waiting span more than 20 ms), `newest` (`--max-lag 0`), "
+        "`every` (`--every-frame`). *skipped*: samples not solved because the solver was "
+        "behind. *invalid*: samples whose vendor data was stale (before the bridge's first "
+        "datagram; in `every` mode also samples so far behind that the vendor history no "
+        "longer reaches them). *no loss*: nothing lost by the driver or on UDP and every "
+        "sample solved; in `every` mode also the board's rate received (98 %) and latency "
+        f"p99 below {KEEPS_UP_P99_S * 1e3:.0f} ms (no backlog grows).",
         "",
-        f"**Highest rate sustained with no loss (every sample solved and published, "
-        f"`--every-frame`): {fmt(h['highest_rate_no_loss_hz'])} Hz.** With the default "
-        "policy (solve the newest), the highest rate at which no sample was skipped: "
-        f"{fmt(h['highest_rate_no_skip_latest_hz'])} Hz; above, the driver still loses "
-        "nothing and the latency stays bounded, but some samples are not solved. Rates "
-        f"tested: {', '.join(str(r) for r in h['tested_rates_hz'])} Hz.",
+        f"**Highest rate sustained with no loss (default policy): "
+        f"{fmt(h['highest_rate_no_loss_hz'])} Hz**; by policy: "
+        + ", ".join(f"{m} {fmt(v)} Hz" for m, v in h["highest_rate_no_loss_by_mode_hz"].items())
+        + f". Rates tested: {', '.join(str(r) for r in h['tested_rates_hz'])} Hz. Above "
+        "them the driver still loses nothing in `default` and `newest` (the latency stays "
+        "bounded, some samples are not solved); in `every` the backlog grows.",
         "",
         "| " + " | ".join(label for _, label in COLUMNS) + " |",
         "|" + "---|" * len(COLUMNS),

@@ -22,6 +22,7 @@ import pytest
 from helpers import Emulator
 
 from coupled_ik.calibration.sensors import SensorCalibration
+from coupled_ik.drivers.base import GloveSample, GloveSource
 from coupled_ik.drivers.network import decode_hand_datagram, encode_glove_datagram
 from coupled_ik.drivers.protocol import DEFAULT_CHANNEL_MAP, channel_joint_name
 from coupled_ik.models.naming import HAND_JOINT_NAMES
@@ -318,6 +319,61 @@ def test_stream_replay_matches_solve(tmp_path):
     for name in HAND_JOINT_NAMES:
         np.testing.assert_allclose(got[name][ok], ref[name][ok], atol=1e-9)
     np.testing.assert_allclose(got.time, (rec.time - rec.time[0]) / 8, atol=0.05)
+
+
+class _Burst(GloveSource):
+    """Delivers its samples in bursts: a list of lists, one burst per ``read_all``, as if
+    each burst arrived while the previous sample was being solved."""
+
+    def __init__(self, bursts):
+        super().__init__("burst")
+        self.bursts = [list(b) for b in bursts]
+        self.current: list = []
+
+    is_open = True
+
+    def open(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+    def read(self, timeout=None):
+        if not self.current:
+            if not self.bursts or timeout == 0.0 and self._between:
+                self._between = False
+                return None
+            self.current = self.bursts.pop(0)
+        s = self.current.pop(0)
+        self._between = not self.current
+        return self._deliver(s)
+
+    _between = False
+
+
+def _at(t: float, seq: int) -> GloveSample:
+    return GloveSample(t, seq, ("index_f_joint",), [1.0], "burst", units="rad")
+
+
+@pytest.mark.parametrize(
+    "max_lag, solved, skipped",
+    [
+        (None, list(range(8)), 0),  # every sample, in order
+        (0.0, [2, 5, 7], 5),  # only the newest of each burst
+        (0.02, [0, 4, 5, 6, 7], 3),  # in order; 1, 2, 3 were > 20 ms behind 5 when it came
+    ],
+)
+def test_stream_catch_up_policies(max_lag, solved, skipped):
+    from coupled_ik.commands.stream import Backlog
+
+    t = [0.0, 0.004, 0.008, 0.012, 0.016, 0.036, 0.040, 0.044]
+    bursts = [[_at(t[k], k) for k in b] for b in ([0, 1, 2], [3, 4, 5], [6, 7])]
+    backlog = Backlog(_Burst(bursts), max_lag)
+    got = []
+    for _ in range(20):  # a read may find nothing between bursts
+        if (s := backlog.next(0.0)) is not None:
+            got.append(s.sequence)
+    assert got == solved and backlog.skipped == skipped and backlog.received == 8
 
 
 # ---------------------------------------------------------------------------------------------

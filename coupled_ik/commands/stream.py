@@ -4,9 +4,12 @@ Per sample: driver -> sensor calibration (raw counts to rad) -> glove FK -> alig
 IK (:meth:`coupled_ik.pipeline.Pipeline.stream`, warm-started from the previous frame) ->
 one ``hand_joints`` datagram (``docs/udp.md``) to ``--udp`` (default 127.0.0.1:9870).
 
-When the solver is slower than the glove, the newest sample is solved and the older ones
-waiting are skipped (counted), so the latency stays bounded; ``--every-frame`` solves every
-sample instead (the backlog then grows). An invalid sample (out of the calibrated range,
+Samples are solved in order while the solver keeps up. When it falls behind by more than
+``--max-lag`` (default 20 ms of measurement time between the oldest sample waiting and the
+newest), the older ones are skipped (counted) and the newest is solved, so the latency stays
+bounded and a short hiccup (the OS scheduling another process) costs no sample;
+``--max-lag 0`` always solves the newest, ``--every-frame`` every sample (a backlog then
+grows when the solver is slower than the glove). An invalid sample (out of the calibrated range,
 NaN, stale vendor data) is not solved: the last posture is sent again with
 ``"valid": false``, so clients see that the stream is alive.
 
@@ -27,6 +30,7 @@ import math
 import sys
 import time
 from array import array
+from collections import deque
 from pathlib import Path
 
 from coupled_ik.commands import common, live
@@ -52,9 +56,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "latency of each",
     )
     p.add_argument(
+        "--max-lag",
+        type=float,
+        default=0.02,
+        metavar="S",
+        help="when the samples waiting span more than S seconds, skip to the newest "
+        "(default: 0.02; 0: always solve the newest)",
+    )
+    p.add_argument(
         "--every-frame",
         action="store_true",
-        help="solve every sample even when behind (default: solve the newest, skip older)",
+        help="solve every sample however far behind (no --max-lag)",
     )
     p.add_argument(
         "--summary-json",
@@ -65,6 +77,56 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     live.add_source_arguments(p)
     common.add_model_arguments(p)
     common.add_solver_arguments(p)
+
+
+class Backlog:
+    """Samples read but not solved yet, and the policy that bounds them.
+
+    Args:
+        source: the glove source.
+        max_lag: None: every sample, in order; 0: only the newest (older ones skipped);
+            S > 0: in order while the waiting samples span at most S seconds of
+            measurement time, else skip to the newest.
+    """
+
+    def __init__(self, source, max_lag: float | None):
+        self.source = source
+        self.max_lag = max_lag
+        self.pending: deque = deque()
+        self.received = 0
+        self.skipped = 0
+
+    def next(self, wait: float):
+        """The next sample to solve, or None if none came within ``wait`` [s]."""
+        src = self.source
+        if self.max_lag is None:
+            s = src.read(wait)
+            self.received += s is not None
+            return s
+        if self.max_lag == 0:
+            s, passed = src.read_newest(wait)
+            if s is not None:
+                self.received += 1 + passed
+                self.skipped += passed
+            return s
+        new = src.read_all(0.0 if self.pending else wait)
+        self.received += len(new)
+        pending = self.pending
+        pending.extend(new)
+        if not pending:
+            return None
+        newest = pending[-1].time
+        while len(pending) > 1 and newest - pending[0].time > self.max_lag:
+            pending.popleft()
+            self.skipped += 1
+        return pending.popleft()
+
+    def drop(self) -> int:
+        """Forget the samples still waiting (at the stop); counted as skipped."""
+        n = len(self.pending)
+        self.pending.clear()
+        self.skipped += n
+        return n
 
 
 class LatencyLog:
@@ -271,6 +333,8 @@ def run(args: argparse.Namespace) -> int:
     from coupled_ik.pipeline import Pipeline
 
     live.check_source_arguments(args)
+    if not (math.isfinite(args.max_lag) and args.max_lag >= 0):
+        raise CoupledIKError(f"--max-lag must be a finite number >= 0 [s], got {args.max_lag}")
     output = None if args.output is None else live.check_output_path(args.output)
     if args.summary_json is not None:
         live.check_output_path(args.summary_json.with_suffix(".csv"), "--summary-json")
@@ -291,7 +355,7 @@ def run(args: argparse.Namespace) -> int:
     status = live.StatusLine("stream", args.status_interval)
     failure: CoupledIKError | None = None
     received = None
-    skipped = 0
+    backlog = Backlog(source, None if args.every_frame else args.max_lag)
     try:
         with live.logs_to(status), live.stop_on_signals() as stop:
             source.open()
@@ -305,13 +369,9 @@ def run(args: argparse.Namespace) -> int:
                     if t_end is not None and now >= t_end:
                         break
                     wait = live.read_timeout(READ_TIMEOUT, t_end, now)
-                    if args.every_frame:
-                        sample, passed = source.read(wait), 0
-                    else:
-                        sample, passed = source.read_newest(wait)
+                    sample = backlog.next(wait)
+                    received.count = backlog.received
                     if sample is not None:
-                        received.add(1 + passed)
-                        skipped += passed
                         ls.handle(sample)
                     elif source.at_end:
                         break
@@ -322,6 +382,7 @@ def run(args: argparse.Namespace) -> int:
                 failure = exc
             finally:
                 elapsed = time.monotonic() - received.start
+                backlog.drop()
                 stats = source.stats
                 source.close()
                 status.close()
@@ -343,7 +404,8 @@ def run(args: argparse.Namespace) -> int:
         "duration_s": elapsed,
         "received": received.count,
         "solved": ls.solved,
-        "skipped": skipped,
+        "skipped": backlog.skipped,
+        "max_lag_s": None if args.every_frame else args.max_lag,
         "invalid": ls.invalid,
         "invalid_reasons": ls.invalid_reasons,
         "converged": ls.converged,
@@ -387,7 +449,7 @@ def _print_summary(s: dict, udp, output, ls: LiveSolver) -> None:
     print(
         f"  {s['received']} samples in {s['duration_s']:.2f} s ({s['received_rate_hz']:.1f} "
         f"Hz); solved {s['solved']} ({s['solved_rate_hz']:.1f} Hz), skipped {s['skipped']} "
-        f"(behind: the newest was solved), invalid {s['invalid']}"
+        f"(to catch up, or waiting at the stop), invalid {s['invalid']}"
     )
     if s["invalid_reasons"]:
         print(f"  invalid samples by reason: {live.count_reasons(s['invalid_reasons'])}")

@@ -29,7 +29,10 @@ factors, and warns :class:`UnidentifiedScaleWarning` when the data do not shrink
 uncertainty well below the prior's (``identified_ratio``): a finger held bent away from its
 limits, a thumb that never reaches its limits, per-segment factors from a finger that was
 only ever held straight (then only their length-weighted sum is known). Record the
-calibration starting and ending with the hand flat, fingers straight.
+calibration starting and ending with the hand flat, fingers straight. The approximation is
+local: a factor held up from one side only (a finger too short to reach a bent posture
+without hitting a limit, while longer fingers all reach it) sits on that boundary and is
+reported with the boundary's small SD, although the other side is not constrained.
 
 The MCP origins (the palm) are kept from the base profile: size them with the hand breadth or
 HMCT. The alignment must be known (``coupled-ik calibrate alignment``); an alignment error

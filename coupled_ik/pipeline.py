@@ -17,7 +17,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from coupled_ik.errors import CoupledIKError, RecordingError
-from coupled_ik.ik.base import Solution, Solver, WarmStart
+from coupled_ik.ik.base import Solution, Solver, Trajectory, WarmStart
 from coupled_ik.models import naming
 from coupled_ik.models.hand import HandModel
 from coupled_ik.models.naming import DIGITS
@@ -31,6 +31,25 @@ from coupled_ik.recordings import (
 )
 
 INVALID_POLICIES = ("flag", "fail")
+
+MIN_FRAMES_PER_JOB = 2000
+"""Fewest valid frames per worker process of :meth:`Pipeline.solve_recording`: below it the
+process start and the cold start of a chunk cost more than they save."""
+
+
+def resolve_jobs(jobs: int | None) -> int:
+    """Worker processes for ``jobs``: None (or 0) means one per usable core."""
+    if jobs is None or jobs == 0:
+        import os
+
+        try:
+            return max(1, len(os.sched_getaffinity(0)))
+        except AttributeError:  # not on Linux
+            return max(1, os.cpu_count() or 1)
+    if not isinstance(jobs, int) or jobs < 0:
+        raise CoupledIKError(f"jobs must be a positive integer or None, got {jobs!r}")
+    return jobs
+
 
 TRACKING_DEFAULTS = {
     "time_constant_frames": 200.0,
@@ -310,6 +329,7 @@ class Pipeline:
         progress: bool | None = False,
         on_invalid: str = "flag",
         label: str | None = None,
+        jobs: int | None = 1,
     ) -> tuple[dict[str, np.ndarray], Summary]:
         """Solve every frame of a recording (each warm-started from the previous solution).
 
@@ -318,6 +338,13 @@ class Pipeline:
             progress: show a progress bar (None: only on a terminal).
             on_invalid: ``"flag"`` (mark and count) or ``"fail"`` (raise on the first one).
             label: text for the progress bar.
+            jobs: worker processes (None: one per core). With N > 1 the recording is split
+                into N contiguous chunks solved in parallel; each chunk starts with a cold
+                solve of its first valid frame instead of a warm start from the frame before
+                it, so results agree with ``jobs=1`` up to the solver tolerance (unless the
+                cold start picks another IK branch than the warm-started stream had). Chunks
+                hold at least :data:`MIN_FRAMES_PER_JOB` frames; alignment tracking and
+                solvers on glove readings always run in one process (they are sequential).
 
         Returns:
             The output columns (``time``, hand joints in rad, quality columns, ground truth
@@ -354,11 +381,7 @@ class Pipeline:
             drift_t = np.full(n, np.nan)
             drift_r = np.full(n, np.nan)
         t0 = time.perf_counter()
-        stream = self.stream(digits)
-        index = {name: i for i, name in enumerate(names)}
-        rows = range(n)
         bar = tqdm(
-            rows,
             total=n,
             desc=label or "solving",
             unit="frame",
@@ -366,23 +389,33 @@ class Pipeline:
             leave=False,
             mininterval=0.5,
         )
-        readings = dict.fromkeys(names, 0.0)
-        for i in bar:
-            if not ok[i]:
-                stream.gap()
-                continue
-            row = mat[i]
-            for name, j in index.items():
-                readings[name] = row[j]
-            sol = stream.step(readings)
-            q_out[i] = sol.q_array
-            converged[i] = sol.converged
-            iterations[i] = sol.iterations
-            for d in digits:
-                tip_err[d][i] = sol.tip_position_error[d]
-                ori_err[d][i] = sol.tip_orientation_error[d]
-            if tracker is not None:
-                drift_t[i], drift_r[i] = _drift(tracker.T_palm_glove, tracker.T_initial)
+        if tracker is None and not getattr(self.solver, "uses_readings", False):
+            # The batch path: glove FK of all frames at once, then the solver's own loop.
+            traj = self._solve_batch(mat, names, ok, digits, jobs, bar.update)
+            q_out, iterations = traj.q, traj.iterations
+            converged = traj.converged.astype(np.int8)
+            tip_err, ori_err = traj.tip_position_error, traj.tip_orientation_error
+        else:
+            stream = self.stream(digits)
+            index = {name: i for i, name in enumerate(names)}
+            readings = dict.fromkeys(names, 0.0)
+            for i in range(n):
+                bar.update()
+                if not ok[i]:
+                    stream.gap()
+                    continue
+                row = mat[i]
+                for name, j in index.items():
+                    readings[name] = row[j]
+                sol = stream.step(readings)
+                q_out[i] = sol.q_array
+                converged[i] = sol.converged
+                iterations[i] = sol.iterations
+                for d in digits:
+                    tip_err[d][i] = sol.tip_position_error[d]
+                    ori_err[d][i] = sol.tip_orientation_error[d]
+                if tracker is not None:
+                    drift_t[i], drift_r[i] = _drift(tracker.T_palm_glove, tracker.T_initial)
         bar.close()
         elapsed = time.perf_counter() - t0
 
@@ -419,6 +452,51 @@ class Pipeline:
             )
             summary.alignment_updates = stream.tracked
         return cols, summary
+
+    def _solve_chunk(self, mat, names, ok, digits, start, stop, progress) -> Trajectory:
+        """Frames ``start:stop`` of a recording's glove angles, the first one cold-started."""
+        glove = self.glove
+        Q = np.zeros((stop - start, len(glove.joint_names)))
+        column = {name: i for i, name in enumerate(glove.joint_names)}
+        for j, name in enumerate(names):
+            Q[:, column[name]] = mat[start:stop, j]
+        valid = ok[start:stop]
+        Q[~valid] = 0.0  # not solved; keeps NaN out of the FK
+        T_glove = glove.fingertip_frames_batch(Q)
+        targets = {d: self.T_palm_glove @ T_glove[d] for d in digits}
+        return self.solver.solve_trajectory(targets, valid, progress=progress)
+
+    def _solve_batch(self, mat, names, ok, digits, jobs, progress) -> Trajectory:
+        self.glove.vector(dict.fromkeys(names, 0.0))  # unknown glove joints: the usual error
+        n = len(ok)
+        jobs = resolve_jobs(jobs)
+        jobs = max(1, min(jobs, int(ok.sum()) // MIN_FRAMES_PER_JOB))
+        if jobs == 1:
+            return self._solve_chunk(mat, names, ok, digits, 0, n, progress)
+        from coupled_ik import parallel
+
+        bounds = np.linspace(0, n, jobs + 1).round().astype(int)
+        chunks = list(zip(bounds[:-1].tolist(), bounds[1:].tolist()))
+        parts = parallel.map_chunks(
+            lambda start, stop, report: self._solve_chunk(
+                mat, names, ok, digits, start, stop, report
+            ),
+            chunks,
+            progress,
+        )
+        out = Trajectory.empty(0, self.hand.joint_names, digits)
+        return Trajectory(
+            q=np.concatenate([p.q for p in parts]),
+            joint_names=out.joint_names,
+            converged=np.concatenate([p.converged for p in parts]),
+            iterations=np.concatenate([p.iterations for p in parts]),
+            tip_position_error={
+                d: np.concatenate([p.tip_position_error[d] for p in parts]) for d in digits
+            },
+            tip_orientation_error={
+                d: np.concatenate([p.tip_orientation_error[d] for p in parts]) for d in digits
+            },
+        )
 
 
 class FrameStream:

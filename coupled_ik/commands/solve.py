@@ -46,9 +46,29 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "the run with exit code 2 (fail)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "-j",
+        "--jobs",
+        type=_jobs,
+        default=None,
+        metavar="N",
+        help="worker processes (default: one per core): a recording is split into N "
+        "contiguous chunks, each starting with a cold solve of its first frame; 1 solves "
+        "it in this process",
+    )
     common.add_model_arguments(p)
     common.add_solver_arguments(p)
     common.add_tracking_arguments(p)
+
+
+def _jobs(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive number of processes, got {text!r}")
+    return n
 
 
 def output_paths(inputs: list[Path], output: Path | None, fmt: str | None) -> list[Path]:
@@ -98,7 +118,11 @@ def run(args: argparse.Namespace) -> int:
                 common.make_tracker(args, pipeline.T_palm_glove, _frame_rate(rec))
             )
         cols, summary = pipeline.solve_recording(
-            rec, progress=progress, on_invalid=args.on_invalid, label=rec_path.name
+            rec,
+            progress=progress,
+            on_invalid=args.on_invalid,
+            label=rec_path.name,
+            jobs=args.jobs,
         )
         write_table(out_path, cols, inputs=[rec_path])
         print(f"{rec_path} -> {out_path} ({pipeline.solver.name} solver)")

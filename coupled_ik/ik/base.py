@@ -5,7 +5,7 @@ from __future__ import annotations
 import abc
 import dataclasses
 import math
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -55,6 +55,60 @@ class Solution:
     def max_tip_error(self) -> float:
         """Largest fingertip position error (m), 0 with no targets."""
         return max(self.tip_position_error.values(), default=0.0)
+
+
+@dataclasses.dataclass
+class Trajectory:
+    """The solutions of a sequence of frames as arrays, one row per frame.
+
+    What :meth:`Solver.solve_trajectory` returns: the same numbers as one :class:`Solution`
+    per frame, without building them (a recording of 100 000 frames stays fast).
+
+    Attributes:
+        q: joint angles (rad), shape (N, joints) in ``joint_names`` order; NaN rows for the
+            frames not solved (invalid).
+        joint_names: the hand's joint names.
+        converged: (N,) bool, as :attr:`Solution.converged` (False where not solved).
+        iterations: (N,) int, QP or Newton steps taken (0 where not solved).
+        tip_position_error: ``{digit: (N,) m}``, NaN where not solved.
+        tip_orientation_error: ``{digit: (N,) rad}``, NaN where not solved.
+    """
+
+    q: np.ndarray
+    joint_names: tuple[str, ...]
+    converged: np.ndarray
+    iterations: np.ndarray
+    tip_position_error: dict[str, np.ndarray]
+    tip_orientation_error: dict[str, np.ndarray]
+
+    @classmethod
+    def empty(cls, n: int, joint_names: Sequence[str], digits: Iterable[str]) -> Trajectory:
+        """A trajectory of ``n`` unsolved frames (NaN angles and errors)."""
+        return cls(
+            q=np.full((n, len(joint_names)), np.nan),
+            joint_names=tuple(joint_names),
+            converged=np.zeros(n, dtype=bool),
+            iterations=np.zeros(n, dtype=np.int32),
+            tip_position_error={d: np.full(n, np.nan) for d in digits},
+            tip_orientation_error={d: np.full(n, np.nan) for d in digits},
+        )
+
+    def __len__(self) -> int:
+        return len(self.q)
+
+
+def tip_errors(reached: np.ndarray, wanted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Fingertip position (m) and geodesic orientation (rad) errors of stacked 4x4 poses.
+
+    Args:
+        reached, wanted: poses of the same shape (..., 4, 4).
+
+    Returns:
+        Two arrays of shape ``reached.shape[:-2]``.
+    """
+    pos = np.linalg.norm(reached[..., :3, 3] - wanted[..., :3, 3], axis=-1)
+    cos = (np.einsum("...ij,...ij->...", reached[..., :3, :3], wanted[..., :3, :3]) - 1.0) / 2.0
+    return pos, np.arccos(np.clip(cos, -1.0, 1.0))
 
 
 class Solver(abc.ABC):
@@ -119,6 +173,56 @@ class Solver(abc.ABC):
             warm.update(sol.q_array)
             yield sol
 
+    def solve_trajectory(
+        self,
+        targets: Mapping[str, np.ndarray],
+        valid: np.ndarray | None = None,
+        q0: Mapping[str, float] | np.ndarray | None = None,
+        predict: bool = False,
+        progress: Callable[[int], object] | None = None,
+    ) -> Trajectory:
+        """Solve a whole sequence of frames given as arrays (the batch path of recordings).
+
+        The same as :meth:`solve_sequence` (each frame warm-started from the previous
+        solution, an invalid frame keeps the last one as warm start), with the results as
+        arrays. Subclasses may override it with a faster loop that gives the same numbers.
+
+        Args:
+            targets: ``{digit: (N, 4, 4) T_palm_tip}``, the same digits on every frame.
+            valid: (N,) bool, frames to solve (default: all); the others are left unsolved.
+            q0: warm start of the first frame, or None for a cold start.
+            predict: see :class:`WarmStart`.
+            progress: called now and then with the number of frames done since the last call.
+
+        Returns:
+            A :class:`Trajectory` of N frames.
+        """
+        digits = list(targets)
+        n = _frame_count(targets)
+        valid = np.ones(n, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+        out = Trajectory.empty(n, self.hand.joint_names, digits)
+        warm = WarmStart(self.hand, q0, predict)
+        done = 0
+        for i in range(n):
+            if not valid[i]:
+                warm.gap()
+            else:
+                sol = self.solve({d: targets[d][i] for d in digits}, warm.guess())
+                warm.update(sol.q_array)
+                out.q[i] = sol.q_array
+                out.converged[i] = sol.converged
+                out.iterations[i] = sol.iterations
+                for d in digits:
+                    out.tip_position_error[d][i] = sol.tip_position_error[d]
+                    out.tip_orientation_error[d][i] = sol.tip_orientation_error[d]
+            done += 1
+            if progress is not None and done >= PROGRESS_EVERY:
+                progress(done)
+                done = 0
+        if progress is not None and done:
+            progress(done)
+        return out
+
     # -- helpers for subclasses ------------------------------------------------------------
     def _check_targets(self, targets: Targets) -> dict[str, np.ndarray]:
         if not isinstance(targets, Mapping):
@@ -148,6 +252,20 @@ class Solver(abc.ABC):
             if v <= lo + 1e-6 or v >= hi - 1e-6
         )
         return pos, rot, lim
+
+
+PROGRESS_EVERY = 64
+"""Frames between two progress callbacks of :meth:`Solver.solve_trajectory`."""
+
+
+def _frame_count(targets: Mapping[str, np.ndarray]) -> int:
+    shapes = {np.shape(T) for T in targets.values()}
+    if len(shapes) != 1 or len(next(iter(shapes))) != 3 or next(iter(shapes))[1:] != (4, 4):
+        raise CoupledIKError(
+            "solve_trajectory: targets must be {digit: (N, 4, 4)} arrays of one length N, "
+            f"got shapes {sorted(shapes)}"
+        )
+    return next(iter(shapes))[0]
 
 
 def deg(x: float) -> float:

@@ -27,7 +27,18 @@ import placo
 
 from coupled_ik.errors import CoupledIKError, SolverError
 from coupled_ik.ik.analytic import AnalyticFingerSolver
-from coupled_ik.ik.base import Solution, Solver, Targets, as_sequence, seed_configuration
+from coupled_ik.ik.base import (
+    PROGRESS_EVERY,
+    Solution,
+    Solver,
+    Targets,
+    Trajectory,
+    WarmStart,
+    _frame_count,
+    as_sequence,
+    seed_configuration,
+    tip_errors,
+)
 from coupled_ik.models import naming
 from coupled_ik.models.hand import HandModel
 from coupled_ik.models.naming import DIGITS, LONG_FINGERS
@@ -141,16 +152,9 @@ class CoupledSolver(Solver):
         hand = self.hand
         try:
             self.robot = placo.RobotWrapper("", placo.Flags.ignore_collisions, hand.urdf)
-            self.ik = placo.KinematicsSolver(self.robot)
         except Exception as exc:
             raise SolverError(f"PlaCo could not load the hand model: {exc}") from exc
-        robot, ik = self.robot, self.ik
-        ik.mask_fbase(True)
-        ik.enable_joint_limits(True)
-        digit_joints = set(hand.joint_names)
-        for name in robot.joint_names():
-            if name not in digit_joints:
-                ik.mask_dof(name)  # arm joints and the like stay at zero
+        robot = self.robot
         # PlaCo treats a joint with both limits 0 as unlimited: set ours explicitly.
         for name, lo, hi in zip(hand.joint_names, hand.lower, hand.upper):
             robot.set_joint_limits(name, lo, hi)
@@ -161,9 +165,30 @@ class CoupledSolver(Solver):
         self._T_palm_world = None if identity else np.linalg.inv(self.T_world_palm)
         self._tip_frames = {d: naming.hand_tip_frame(d) for d in DIGITS}
 
+        # The digits share no joint, so the problem is block diagonal: every task, the joint
+        # limits and the priors involve one digit's joints only. One PlaCo solver per digit
+        # (the other joints masked) on the shared robot takes the same Gauss-Newton steps as
+        # one solver for the whole hand, at a fraction of the cost of a step (a 4-joint QP
+        # instead of a 20-joint one), and a digit that has converged stops stepping.
+        self._iks: dict[str, placo.KinematicsSolver] = {}
+        for d in DIGITS:
+            try:
+                ik = placo.KinematicsSolver(robot)
+            except Exception as exc:
+                raise SolverError(f"PlaCo could not load the hand model: {exc}") from exc
+            ik.mask_fbase(True)
+            ik.enable_joint_limits(True)
+            own = set(hand.digit_joints(d))
+            for name in robot.joint_names():
+                if name not in own:
+                    ik.mask_dof(name)  # other digits, arm joints and the like
+            self._iks[d] = ik
+        self._ik_list = [self._iks[d] for d in DIGITS]
+
         self._pos_tasks: dict[str, placo.PositionTask] = {}
         self._ori_tasks: dict[str, list[placo.OrientationTask]] = {}
         for d in DIGITS:
+            ik = self._iks[d]
             frame = naming.hand_tip_frame(d)
             pt = ik.add_position_task(frame, np.zeros(3))
             pt.configure(f"{d}_position", "soft", 0.0)
@@ -186,16 +211,19 @@ class CoupledSolver(Solver):
         ]
         if self.coupling is not None:
             for f, r in self.coupling.ratios().items():
-                g = ik.add_gear_task()
+                g = self._iks[f].add_gear_task()
                 g.set_gear(naming.hand_joint(f, "distal"), naming.hand_joint(f, "middle"), r)
                 g.configure(f"{f}_coupling", "soft", self.coupling.weight)
                 self._gear_tasks[f] = g
-        # One joints task serves as the regularization towards rest (q = 0, weight eps) and,
-        # on warm starts with a motion prior, as the prior towards the previous frame.
-        self._prior = ik.add_joints_task()
-        self._prior_zero = {n: 0.0 for n in hand.joint_names}
-        self._prior.set_joints(self._prior_zero)
-        self._prior.configure("prior", "soft", self.w_rest)
+        # One joints task per digit serves as the regularization towards rest (q = 0, weight
+        # eps) and, on warm starts with a motion prior, as the prior towards the previous frame.
+        self._priors: dict[str, placo.JointsTask] = {}
+        for d in DIGITS:
+            prior = self._iks[d].add_joints_task()
+            prior.set_joints(dict.fromkeys(hand.digit_joints(d), 0.0))
+            prior.configure(f"{d}_prior", "soft", self.w_rest)
+            self._priors[d] = prior
+        self._digit_joint_names = {d: hand.digit_joints(d) for d in DIGITS}
         self._prior_at_zero = True
         self._active: tuple[frozenset[str], bool, bool] | None = None
         self._seed = seed_configuration(hand)
@@ -223,8 +251,23 @@ class CoupledSolver(Solver):
                 t.configure(
                     f"{d}_orientation_{label}", "soft", w if (on and with_orientation) else 0.0
                 )
-        self._prior.configure("prior", "soft", self.w_motion if motion else self.w_rest)
+            self._priors[d].configure(
+                f"{d}_prior", "soft", self.w_motion if motion else self.w_rest
+            )
         self._active = key
+
+    def _set_prior(self, qvec: np.ndarray | None) -> None:
+        """The joints tasks towards ``qvec`` (the motion prior), or towards rest (None)."""
+        if qvec is None:
+            if self._prior_at_zero:
+                return
+            for d, prior in self._priors.items():
+                prior.set_joints(dict.fromkeys(self._digit_joint_names[d], 0.0))
+            self._prior_at_zero = True
+            return
+        for d, prior in self._priors.items():
+            prior.set_joints(dict(zip(self._digit_joint_names[d], qvec[self._digit_index[d]])))
+        self._prior_at_zero = False
 
     def _set_q(self, qvec: np.ndarray) -> None:
         q = self.robot.state.q
@@ -235,15 +278,30 @@ class CoupledSolver(Solver):
     def _get_q(self) -> np.ndarray:
         return np.array(self.robot.state.q[self._q_offsets])
 
-    def _iterate(self, n: int) -> tuple[int, bool]:
+    def _iterate(self, n: int, digits=DIGITS) -> tuple[int, bool]:
+        """Up to ``n`` QP steps of each digit, until each digit's largest step is below the
+        tolerance. Returns the steps of the slowest digit and whether all converged."""
+        active = self._ik_list if digits is DIGITS else [self._iks[d] for d in digits]
+        tol = self.tolerance
+        tol2 = tol * tol
+        update = self.robot.update_kinematics
         for i in range(1, n + 1):
-            try:
-                dq = self.ik.solve(True)
-            except Exception as exc:  # placo.QPError and friends
-                raise SolverError(f"PlaCo QP step failed: {exc}") from exc
-            self.robot.update_kinematics()
-            if np.max(np.abs(dq)) < self.tolerance:
+            remaining = []
+            for ik in active:
+                try:
+                    dq = ik.solve(True)
+                except Exception as exc:  # placo.QPError and friends
+                    raise SolverError(f"PlaCo QP step failed: {exc}") from exc
+                # max|dq| >= tol, decided by the cheaper squared norm where it can be:
+                # max^2 <= |dq|^2 <= size * max^2.
+                s2 = dq @ dq
+                if s2 >= tol2 and (s2 >= tol2 * dq.size or abs(dq).max() >= tol):
+                    remaining.append(ik)
+            # A digit's step reads only its own chain's kinematics: one update per round.
+            update()
+            if not remaining:
                 return i, True
+            active = remaining
         return n, False
 
     def _quality_from_robot(self, qvec, targets):
@@ -320,50 +378,8 @@ class CoupledSolver(Solver):
     ) -> Solution:
         t0 = time.perf_counter()
         targets = self._check_targets(targets)
-        digits = frozenset(targets)
-        for d, T in targets.items():
-            T_world = T if self._T_palm_world is None else self.T_world_palm @ T
-            self._pos_tasks[d].target_world = T_world[:3, 3]
-            R = T_world[:3, :3]
-            for t in self._ori_tasks[d]:
-                t.R_world_frame = R
-
-        iterations = 0
-        if q0 is None:
-            # Cold start. Starting at q = 0 stalls and the orientation error wraps past 180 deg
-            # of total flexion, so: the closed-form solution as the seed where the model has
-            # one, else a bent seed and a few position-only steps; then the whole problem.
-            if not self._prior_at_zero:
-                self._prior.set_joints(self._prior_zero)
-                self._prior_at_zero = True
-            seed = self._seed.copy()
-            if self._analytic is not None:
-                for d, T in targets.items():
-                    idx = self._digit_index[d]
-                    seed[idx] = self._analytic.solve_digit(d, T)[0][0]
-                self._set_q(seed)
-            else:
-                self._set_q(seed)
-                self._configure(digits, with_orientation=False, motion=False)
-                iterations, _ = self._iterate(8)
-            self._configure(digits, with_orientation=True, motion=False)
-            n, done = self._iterate(2 * self.max_iterations)
-        else:
-            qv = self.hand.clip(self.hand.vector(q0))
-            self._set_q(qv)
-            motion = self.w_motion is not None
-            if motion:
-                self._prior.set_joints(dict(zip(self.hand.joint_names, qv.tolist())))
-                self._prior_at_zero = False
-            elif not self._prior_at_zero:
-                self._prior.set_joints(self._prior_zero)
-                self._prior_at_zero = True
-            self._configure(digits, with_orientation=True, motion=motion)
-            n, done = self._iterate(self.max_iterations)
-            n2, done = self._unmirror(targets, qv if motion else None, done)
-            n += n2
-        iterations += n
-
+        q0 = None if q0 is None else self.hand.clip(self.hand.vector(q0))
+        iterations, done = self._solve_q(targets, q0)
         qvec = self._get_q()
         pos, rot, lim = self._quality_from_robot(qvec, targets)
         coupling = {f: float(qvec[i_dip] - r * qvec[i_pip]) for f, r, i_pip, i_dip in self._pairs}
@@ -379,3 +395,121 @@ class CoupledSolver(Solver):
             at_limits=lim,
             solve_time=time.perf_counter() - t0,
         )
+
+    def solve_trajectory(
+        self,
+        targets: Mapping[str, np.ndarray],
+        valid: np.ndarray | None = None,
+        q0: Mapping[str, float] | np.ndarray | None = None,
+        predict: bool = False,
+        progress=None,
+    ) -> Trajectory:
+        """Solve a sequence of frames given as arrays: the numbers of :meth:`solve_sequence`.
+
+        The targets are checked once for the whole batch, and the quality of each frame
+        (fingertip errors, convergence) is computed in one vectorized pass at the end from
+        the fingertip frames the solver reached, instead of building a :class:`Solution`
+        per frame. See :meth:`Solver.solve_trajectory` for the arguments.
+        """
+        digits = list(targets)
+        n = _frame_count(targets)
+        naming.check_digits(digits, "digit in targets")
+        wanted = np.stack([np.asarray(targets[d], dtype=float) for d in digits], axis=1)
+        valid = np.ones(n, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+        if valid.shape != (n,):
+            raise CoupledIKError(f"solve_trajectory: valid must have shape ({n},)")
+        finite = np.isfinite(wanted).all(axis=(1, 2, 3))
+        if (valid & ~finite).any():
+            i = int(np.flatnonzero(valid & ~finite)[0])
+            raise CoupledIKError(f"targets of frame {i} are not finite")
+        world = wanted if self._T_palm_world is None else self.T_world_palm @ wanted
+        positions = np.ascontiguousarray(world[..., :3, 3])
+        rotations = np.ascontiguousarray(world[..., :3, :3])
+
+        out = Trajectory.empty(n, self.hand.joint_names, digits)
+        reached = np.full((n, len(digits), 4, 4), np.nan)
+        done = np.zeros(n, dtype=bool)
+        warm = WarmStart(self.hand, q0, predict)
+        tasks = [(self._pos_tasks[d], self._ori_tasks[d]) for d in digits]
+        frames = [self._tip_frames[d] for d in digits]
+        get_frame = self.robot.get_T_world_frame
+        clip, lower, upper = np.clip, self.hand.lower, self.hand.upper
+        pending = 0
+        for i in range(n):
+            if not valid[i]:
+                warm.gap()
+            else:
+                for k, (position, orientation) in enumerate(tasks):
+                    position.target_world = positions[i, k]
+                    R = rotations[i, k]
+                    for t in orientation:
+                        t.R_world_frame = R
+                guess = warm.guess()
+                if guess is not None:
+                    guess = clip(guess, lower, upper)
+                frame_targets = dict(zip(digits, wanted[i]))
+                out.iterations[i], done[i] = self._solve_q(frame_targets, guess, False)
+                q = self._get_q()
+                warm.update(q)
+                out.q[i] = q
+                for k, f in enumerate(frames):
+                    reached[i, k] = get_frame(f)
+            pending += 1
+            if progress is not None and pending >= PROGRESS_EVERY:
+                progress(pending)
+                pending = 0
+        if progress is not None and pending:
+            progress(pending)
+        if self._T_palm_world is not None:
+            reached = self._T_palm_world @ reached
+        pos, rot = tip_errors(reached, wanted)
+        for k, d in enumerate(digits):
+            out.tip_position_error[d] = pos[:, k]
+            out.tip_orientation_error[d] = rot[:, k]
+        worst = pos.max(axis=1, initial=0.0, where=~np.isnan(pos))
+        out.converged = done & valid & (worst <= self.reach_tolerance)
+        return out
+
+    def _solve_q(
+        self, targets: dict[str, np.ndarray], qv: np.ndarray | None, set_targets: bool = True
+    ) -> tuple[int, bool]:
+        """Solve checked targets from the warm start ``qv`` (clipped, or None for a cold start),
+        leaving the robot at the solution. Returns the QP steps and the convergence flag.
+        ``set_targets=False``: the tasks already hold the targets."""
+        digits = frozenset(targets)
+        if set_targets:
+            for d, T in targets.items():
+                T_world = T if self._T_palm_world is None else self.T_world_palm @ T
+                self._pos_tasks[d].target_world = T_world[:3, 3]
+                R = T_world[:3, :3]
+                for t in self._ori_tasks[d]:
+                    t.R_world_frame = R
+
+        iterations = 0
+        if qv is None:
+            # Cold start. Starting at q = 0 stalls and the orientation error wraps past 180 deg
+            # of total flexion, so: the closed-form solution as the seed where the model has
+            # one, else a bent seed and a few position-only steps; then the whole problem.
+            self._set_prior(None)
+            seed = self._seed.copy()
+            if self._analytic is not None:
+                for d, T in targets.items():
+                    idx = self._digit_index[d]
+                    seed[idx] = self._analytic.solve_digit(d, T)[0][0]
+                self._set_q(seed)
+            else:
+                self._set_q(seed)
+                self._configure(digits, with_orientation=False, motion=False)
+                iterations, _ = self._iterate(8)
+            self._configure(digits, with_orientation=True, motion=False)
+            n, done = self._iterate(2 * self.max_iterations)
+        else:
+            self._set_q(qv)
+            motion = self.w_motion is not None
+            self._set_prior(qv if motion else None)
+            self._configure(digits, with_orientation=True, motion=motion)
+            n, done = self._iterate(self.max_iterations)
+            n2, done = self._unmirror(targets, qv if motion else None, done)
+            n += n2
+        iterations += n
+        return iterations, done

@@ -283,6 +283,23 @@ def corrupt(name):
         )
         cols["index_f_joint"] = np.degrees(cols["index_f_joint"])
         return "hand", cols, "column 'index_f_joint'.*radians"
+    if name == "unknown joint in a posture":
+        cols = pose_columns(GloveModel.default(), default_alignment(), noise_deg=0.0)
+        cols["true_index_knuckle_joint"] = cols.pop("true_index_abduction_joint")
+        return "alignment", cols, "'index_knuckle_joint' is not a hand joint"
+    if name == "raw columns without a sensor calibration":
+        sensors = SensorCalibration.from_yaml(EMULATOR)
+        cols = pose_columns(GloveModel.default(), default_alignment(), noise_deg=0.0)
+        cols["raw_index_f_joint"] = np.rint(
+            (cols.pop("index_f_joint") - sensors.maps["index_f_joint"].coefficients[0])
+            / sensors.maps["index_f_joint"].coefficients[1]
+        )
+        return "alignment", cols, "no glove readings for index_f_joint.*give --sensors"
+    if name == "too few frames in a pose":
+        cols = pose_columns(GloveModel.default(), default_alignment(), noise_deg=0.0)
+        in4 = np.flatnonzero(cols["pose"] == 4)
+        cols["pose"][in4[5:]] = -1
+        return "alignment", cols, "5 valid frame\\(s\\), need at least 10"
     raise AssertionError(name)
 
 
@@ -295,6 +312,9 @@ BAD_INPUTS = [
     "posture in degrees",
     "motion during a pose",
     "glove angles in degrees",
+    "unknown joint in a posture",
+    "raw columns without a sensor calibration",
+    "too few frames in a pose",
 ]
 
 
@@ -438,6 +458,11 @@ def test_committed_examples_calibrate_and_recover_their_truths(tmp_path, capsys)
     args = ["calibrate", "regression", "--flat", str(e / "flat.csv"), "--fist", str(e / "fist.csv")]
     assert main([*args, "-o", str(out)]) == 0
     reg = RegressionCalibration.load(out / "regression.yaml")
+    assert main([*args, "--fist-posture", "recorded", "-o", str(out), "--name", "r2.yaml"]) == 0
+    recorded = RegressionCalibration.load(out / "r2.yaml")
+    fist = protocols.fist_posture(HandModel.default())
+    index = HandModel.default().joint_names.index("index_middle_joint")
+    assert recorded.q_fist["index_middle_joint"] == pytest.approx(fist[index], abs=1e-6)
     default = RegressionCalibration.load(CAL / "regression_default.yaml")
     for d in DIGITS:
         assert abs(reg.bend_fist[d] - default.bend_fist[d]) < math.radians(0.5)

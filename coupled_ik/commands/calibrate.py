@@ -358,15 +358,19 @@ def _alignment(args: argparse.Namespace) -> int:
             trim_s=args.trim,
         ):
             missing = [j for j in glove.joint_names if j not in pose.readings]
-            tips_g = glove.fingertip_frames(
-                {j: v for j, v in pose.readings.items() if j in glove.joint_names}
-            )
+            known = {j: v for j, v in pose.readings.items() if j in glove.joint_names}
+            tips_g = glove.fingertip_frames(known)
             tips_h = hand.fingertip_frames(pose.posture)
             for d in pose.digits:
                 needed = [j for j in missing if j.startswith(f"{d}_")]
                 if needed:
+                    hint = (
+                        ": the recording has raw sensor columns, give --sensors FILE"
+                        if sensors is None
+                        else ""
+                    )
                     raise CalibrationError(
-                        f"{pose.label}: no glove readings for {', '.join(needed)}"
+                        f"{pose.label}: no glove readings for {', '.join(needed)}{hint}"
                     )
                 A.append(tips_h[d])
                 B.append(tips_g[d])

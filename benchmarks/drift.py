@@ -159,10 +159,19 @@ def drift_scenario(
     slip_deg=SLIP_DEG,
     noise_deg: float = NOISE_DEG,
     seed: int = 0,
+    motion: str = "study",
 ) -> DriftScenario:
-    """The study motion with the glove slipping linearly from the nominal alignment."""
+    """A motion with the glove slipping linearly from the nominal alignment: ``"study"``
+    (:func:`study_motion`) or ``"free"`` (:func:`~coupled_ik.synth.free_motion`: smooth
+    random postures in the functional ranges, the DIP independent of the PIP, straight
+    fingers only at the start and the end)."""
     X0 = default_alignment(hand.side)
-    motion = study_motion(hand, duration_s, rate, seed)
+    if motion == "study":
+        motion = study_motion(hand, duration_s, rate, seed)
+    elif motion == "free":
+        motion = synth.free_motion(hand, duration_s, key_interval=0.8, rate=rate, seed=seed)
+    else:
+        raise ValueError(f"unknown motion {motion!r}: study or free")
     X = synth.slipping_alignment(
         X0, motion.time, np.asarray(slip_mm) * 1e-3, np.radians(np.asarray(slip_deg))
     )
@@ -190,13 +199,15 @@ def solve_drift(
 
 
 def drift_experiment(hand, glove, *, duration_s, rate, slip_mm, slip_deg, noise_deg, seed=0):
-    """Fixed against tracked alignment, with and without slip: one row per case."""
+    """Fixed against tracked alignment, with and without slip, on the study and the free
+    motion: one row per case."""
     solver = CoupledSolver(hand)
     rows = []
-    for slipping in (True, False):
+    for motion, slipping in (("study", True), ("study", False), ("free", True), ("free", False)):
         sc = drift_scenario(
             hand,
             glove,
+            motion=motion,
             duration_s=duration_s,
             rate=rate,
             slip_mm=slip_mm if slipping else (0, 0, 0),
@@ -213,6 +224,7 @@ def drift_experiment(hand, glove, *, duration_s, rate, slip_mm, slip_deg, noise_
             rmse = joint_rmse_deg(cols, hand)
             rows.append(
                 {
+                    "motion": motion,
                     "slip": "yes" if slipping else "no",
                     "alignment": "tracked" if track else "fixed",
                     **{f"rmse_{k.replace(' ', '_')}_deg": v for k, v in rmse.items()},
@@ -265,10 +277,17 @@ def mold_holds(
     noise_counts: float = 2.0,
     outliers: int = 3,
 ) -> list[Hold]:
-    """Simulated mold holds of every raw joint: five mold angles per joint spanning its
-    working range (F 55..132 deg, T -62..80 deg, inside the 12-bit range), counts through
-    the true map with noise and a few outlier samples per hold."""
-    angles = {"f": np.radians([55, 75, 95, 115, 132]), "t": np.radians([-62, -30, 5, 40, 80])}
+    """Simulated mold holds of every raw joint: five or six mold angles per joint spanning
+    its working range (F 55..132 deg, T -62..75 deg) at most 30 deg apart, counts through the
+    true map with noise and a few outlier samples per hold.
+
+    The top T mold stays 15 deg below the default map's end (90 deg at 4095 counts): a mold
+    beyond the ADC range reads a saturated 4095, which the fit does not detect (measured: a
+    T mold at 80 deg on a glove with a +5 deg offset bent the map by 2 deg)."""
+    angles = {
+        "f": np.radians([55, 75, 95, 115, 132]),
+        "t": np.radians([-62, -35, -8, 20, 48, 75]),
+    }
     holds = []
     for j in true_sensors.joint_names:
         kind = j.rsplit("_", 2)[-2]
@@ -558,6 +577,7 @@ def _markdown(data: dict) -> str:
     s = data["settings"]
     n = len(s["seeds"])
     drift_cols = [
+        "motion",
         "slip",
         "alignment",
         "rmse_all_deg",
@@ -587,14 +607,17 @@ def _markdown(data: dict) -> str:
         "",
         "`fixed`: the initial (true at t = 0) alignment throughout; `tracked`: "
         "`Pipeline(alignment_tracker=make_alignment_tracker(T0, 50 Hz))` (track rate 0.5/s). "
-        "The final alignment error is against the true alignment at the last frame.",
+        "The final alignment error is against the true alignment at the last frame. `study`: "
+        "repeated demo motions (grasps, a decoupled pinch, isolated bends, spreads, thumb "
+        "motion; the fingers come back straight often); `free`: smooth random postures with "
+        "the DIP independent of the PIP, straight only at the start and the end.",
         "",
         _table(data["drift"]["mean"], drift_cols),
         "",
         f"## 2. End-to-end chain ({s['e2e_duration_s']:.0f} s at {s['rate']:.0f} Hz, raw F/T "
         "counts)",
         "",
-        "`calibrated`: sensor maps fitted from simulated mold holds (5 molds per joint, 100 "
+        "`calibrated`: sensor maps fitted from simulated mold holds (5-6 molds per joint, 100 "
         "samples, 3 outlier samples each), alignment from 4 known poses held with 2 deg of "
         "posture error per joint; `uncalibrated`: the default maps "
         "(calibration/emulator_sensors.yaml) and the default alignment (dexmo_ref). The true "

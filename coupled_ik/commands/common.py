@@ -92,7 +92,7 @@ def add_solver_arguments(p: argparse.ArgumentParser, default: str = "coupled") -
         "--coupling-sigma",
         type=float,
         metavar="DEG",
-        help="softness of the coupling, degrees (default 20)",
+        help="softness of the coupling, degrees (default 30)",
     )
     g.add_argument("--no-coupling", action="store_true", help="turn the PIP-DIP coupling off")
     g.add_argument(

@@ -57,7 +57,7 @@ class Coupling:
     """
 
     ratio: float | Mapping[str, float] = 2.0 / 3.0
-    sigma_deg: float = 20.0
+    sigma_deg: float = 30.0
 
     def __post_init__(self):
         if not self.sigma_deg > 0:

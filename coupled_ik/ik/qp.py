@@ -54,7 +54,7 @@ from coupled_ik.models.naming import DIGITS
 
 _DEG = math.pi / 180.0
 DEFAULT_COUPLING = Coupling()
-"""CoupledSolver's default coupling (ratio 2/3, sigma 20 deg)."""
+"""CoupledSolver's default coupling (ratio 2/3, sigma 30 deg)."""
 
 _LINE_SEARCH_HALVINGS = 6
 _LINE_SEARCH_SLACK = 1e-3

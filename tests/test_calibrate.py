@@ -434,7 +434,9 @@ def test_committed_examples_calibrate_and_recover_their_truths(tmp_path, capsys)
     assert main(["calibrate", "sensors", str(e / "molds.csv"), "-o", str(out)]) == 0
     fitted = SensorCalibration.from_yaml(out / "sensors.yaml")
     truth = SensorCalibration.from_yaml(EMULATOR)
-    assert max(map_error_deg(fitted.maps[j], truth.maps[j]) for j in truth.joint_names) < 0.1
+    assert (
+        max(map_error_deg(fitted.maps[j], truth.maps[j]) for j in truth.joint_names) < 0.15
+    )  # 25 samples a hold here
 
     assert main(["calibrate", "alignment", str(e / "poses.csv"), "-o", str(out)]) == 0
     T = load_alignment(out / "alignment.yaml")

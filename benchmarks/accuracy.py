@@ -63,10 +63,15 @@ Protocol
 6. **Sigma sweep**: CoupledSolver with ``Coupling(ratio=2/3, sigma_deg=s)`` for s in 5, 10,
    20, 30, 40, 60, 80 deg and off, at every noise level, on the same frames. The trade-off: DIP RMSE
    on coupled motions (grasp and free motion, all long fingers) against DIP RMSE on the
-   decoupled posture (the pinched finger of the pinches). The default is chosen at realistic
-   noise by the mean of the two (each class weighted equally, so the mix of frames in the
-   session does not decide it), with PIP no worse than the coupling off; the same score
-   averaged over the plausible noise range (0.25-1 deg) is reported as a robustness check.
+   decoupled posture (the pinched finger of the pinches). The default is chosen by a
+   two-stage rule on the two joints the coupling acts on (PIP and DIP): first the pooled
+   RMSE of the whole session (frame-weighted, what a user sees on this mix of motions) must
+   be within 2 % of the best sigma's; among those, the least worst-class error, the larger
+   of ``(PIP + DIP) / 2`` on coupled motions and on the decoupled posture (a prior must not
+   fail either kind of posture; the study's isolated DIP bends are decoupled too). Applied at
+   realistic noise, and on the scores averaged over the plausible noise range (0.25-1 deg)
+   as a robustness check. (A DIP-only score with the two classes weighted equally would
+   pick the weakest coupling and throw away what it does for the PIP of natural motion.)
 7. **Target** (issue 5): DIP RMSE of ``coupled`` at least 30 % below ``dls`` at realistic
    noise, PIP and MCP RMSE no worse; the report states whether it is met.
 """
@@ -78,6 +83,8 @@ import dataclasses
 import datetime as _dt
 import json
 import math
+import os
+import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -134,7 +141,7 @@ SIZES = {
         "free_s": 4.0,
         "step": 10,
         "noise": (0.0, REALISTIC_NOISE_DEG, 2.0),
-        "sigmas": (5.0, 20.0, 80.0, None),
+        "sigmas": (5.0, 20.0, 30.0, 80.0, None),
     },
 }
 
@@ -439,34 +446,60 @@ def run_sweep(rig, session, scenarios, size, bar) -> list[dict]:
 PLAUSIBLE_NOISE_DEG = (0.25, 1.0)
 """The range of sensor noise (deg) a default should work for."""
 
+POOLED_SLACK = 0.02
+"""Sigmas whose pooled session error is within this fraction of the best are eligible."""
 
-def choose_sigma_range(sweep: list[dict], lo: float, hi: float) -> dict | None:
-    """The pick by the score of :func:`choose_sigma` averaged over noise levels in [lo, hi]."""
-    noises = sorted({r["noise_deg"] for r in sweep if lo <= r["noise_deg"] <= hi})
-    if not noises:
-        return None
-    per = [choose_sigma(sweep, n)["scores"] for n in noises]
-    mean = {v: float(np.mean([p[v]["score_dip_deg"] for p in per])) for v in per[0]}
-    return {"noise_deg": noises, "best": min(mean, key=mean.get), "mean_score_dip_deg": mean}
+
+def sigma_scores(sweep: list[dict], noise: float) -> dict[str, dict[str, float]]:
+    """Per sweep variant at one noise level, the two scores of the selection rule (deg):
+
+    - ``pooled``: ``sqrt((PIP_all^2 + DIP_all^2) / 2)``, the RMSE of the two coupled joints
+      over the whole session (frame-weighted: what a user sees on this mix of motions);
+    - ``worst_class``: the larger of ``(PIP + DIP) / 2`` on coupled motions and on the
+      decoupled posture (a prior must not fail either kind of posture).
+    """
+    by: dict[str, dict[str, dict]] = {}
+    for r in sweep:
+        if r["noise_deg"] == noise:
+            by.setdefault(r["variant"], {})[r["class"]] = r
+    out = {}
+    for v, cls in by.items():
+        a = cls["all"]
+        per_class = [
+            0.5 * (cls[c]["rmse_pip_deg"] + cls[c]["rmse_dip_deg"])
+            for c in (COUPLED_CLASS, DECOUPLED_CLASS)
+        ]
+        out[v] = {
+            "pooled": math.sqrt(0.5 * (a["rmse_pip_deg"] ** 2 + a["rmse_dip_deg"] ** 2)),
+            "worst_class": max(per_class),
+            "coupled_class": per_class[0],
+            "decoupled_class": per_class[1],
+        }
+    return out
+
+
+def pick_sigma(scores: dict[str, dict[str, float]]) -> str:
+    """The rule: among the variants whose ``pooled`` score is within :data:`POOLED_SLACK` of
+    the best, the one with the least ``worst_class`` score."""
+    best_pooled = min(s["pooled"] for s in scores.values())
+    eligible = [v for v, s in scores.items() if s["pooled"] <= best_pooled * (1 + POOLED_SLACK)]
+    return min(eligible, key=lambda v: scores[v]["worst_class"])
 
 
 def choose_sigma(sweep: list[dict], noise: float) -> dict:
-    """The sweep's pick at one noise level: least mean DIP RMSE of the coupled and decoupled
-    classes (equal weights), among sigmas whose PIP RMSE on all motions is no worse than the
-    coupling off (+ 0.05 deg)."""
-    at = [r for r in sweep if r["noise_deg"] == noise]
-    by = {}
-    for r in at:
-        by.setdefault(r["variant"], {})[r["class"]] = r
-    off = by.get("sigma off")
-    scores = {}
-    for v, cls in by.items():
-        score = 0.5 * (cls[COUPLED_CLASS]["rmse_dip_deg"] + cls[DECOUPLED_CLASS]["rmse_dip_deg"])
-        pip_ok = off is None or cls["all"]["rmse_pip_deg"] <= off["all"]["rmse_pip_deg"] + 0.05
-        scores[v] = {"score_dip_deg": score, "pip_ok": bool(pip_ok)}
-    eligible = {v: s for v, s in scores.items() if s["pip_ok"]} or scores
-    best = min(eligible, key=lambda v: eligible[v]["score_dip_deg"])
-    return {"noise_deg": noise, "best": best, "scores": scores}
+    """The sweep's pick at one noise level (see :func:`sigma_scores`, :func:`pick_sigma`)."""
+    scores = sigma_scores(sweep, noise)
+    return {"noise_deg": noise, "best": pick_sigma(scores), "scores": scores}
+
+
+def choose_sigma_range(sweep: list[dict], lo: float, hi: float) -> dict | None:
+    """The same rule on the scores averaged over the noise levels in [lo, hi] (deg)."""
+    noises = sorted({r["noise_deg"] for r in sweep if lo <= r["noise_deg"] <= hi})
+    if not noises:
+        return None
+    per = [sigma_scores(sweep, n) for n in noises]
+    mean = {v: {k: float(np.mean([p[v][k] for p in per])) for k in per[0][v]} for v in per[0]}
+    return {"noise_deg": noises, "best": pick_sigma(mean), "scores": mean}
 
 
 # -- report -------------------------------------------------------------------------------------
@@ -590,7 +623,7 @@ def write_report(path: Path, meta: dict, main_rows, class_rows, sweep, choice, t
     m = meta["machine"]
     w(
         f"Machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, {m['platform']}; "
-        f"git {m['git_commit']}. Load average before {meta['load_before']}, after "
+        f"code: {meta['source']}. Load average before {meta['load_before']}, after "
         f"{meta['load_after']}. Run time {meta['elapsed_s']:.0f} s.\n\n"
     )
     w("Versions: " + ", ".join(f"{k} {v}" for k, v in m["versions"].items() if v) + ".\n\n")
@@ -705,19 +738,20 @@ def write_report(path: Path, meta: dict, main_rows, class_rows, sweep, choice, t
         by.setdefault(r["variant"], {})[r["class"]] = r
     for v, cls in by.items():
         c, d, a = cls[COUPLED_CLASS], cls[DECOUPLED_CLASS], cls["all"]
-        score = choice["scores"][v]["score_dip_deg"]
+        sc = choice["scores"][v]
         rows.append(
             [
                 v.removeprefix("sigma "),
                 _f(c["rmse_dip_deg"]),
                 _f(d["rmse_dip_deg"]),
-                _f(score),
                 _f(a["rmse_dip_deg"]),
                 _f(c["rmse_pip_deg"]),
                 _f(d["rmse_pip_deg"]),
                 _f(a["rmse_pip_deg"]),
                 _f(a["rmse_mcp_deg"]),
                 _f(a["tip_error_mean_mm"]),
+                _f(sc["pooled"]),
+                _f(sc["worst_class"]),
             ]
         )
     w(
@@ -726,13 +760,14 @@ def write_report(path: Path, meta: dict, main_rows, class_rows, sweep, choice, t
                 "sigma deg",
                 "DIP coupled",
                 "DIP decoupled",
-                "mean of the two",
                 "DIP all",
                 "PIP coupled",
                 "PIP decoupled",
                 "PIP all",
                 "MCP all",
                 "tip mm",
+                "pooled PIP+DIP",
+                "worst class",
             ],
             rows,
         )
@@ -750,7 +785,13 @@ def write_report(path: Path, meta: dict, main_rows, class_rows, sweep, choice, t
             cells.append(f"{_f(c)} / {_f(d)}")
         rows.append(cells)
     w(_table(["sigma deg"] + [f"noise {n:g} deg" for n in noises], rows))
-    w("\nBest sigma per noise level (least mean of the two DIP RMSE, PIP no worse than off):\n\n")
+    w(
+        "\nSelection rule: `pooled PIP+DIP` = sqrt((PIP_all^2 + DIP_all^2) / 2) over the whole "
+        "session (frame-weighted); `worst class` = the larger of (PIP + DIP) / 2 on coupled "
+        "motions and on the decoupled posture. Among the sigmas whose pooled score is within "
+        f"{POOLED_SLACK:.0%} of the best, the one with the least worst-class score. Best sigma "
+        "per noise level:\n\n"
+    )
     w(
         _table(
             ["noise deg", "best sigma"],
@@ -760,7 +801,14 @@ def write_report(path: Path, meta: dict, main_rows, class_rows, sweep, choice, t
     w(f"\n{meta['default_note']}\n")
     notes = [r for r in main_rows if r.get("kdl_failed") or r.get("kdl_crashed")]
     if any(r["variant"].startswith("kdl") for r in main_rows):
-        w("\n## KDL return codes (0 success, -5 E_MAX_ITERATIONS_EXCEEDED, ...)\n\n")
+        w("\n## KDL return codes\n\n")
+        w(
+            "0 success; -5 E_MAX_ITERATIONS_EXCEEDED (NR_JL); -100 E_GRADIENT_JOINTS_TOO_SMALL "
+            "and -101 E_INCREMENT_JOINTS_TOO_SMALL (LMA: it stopped at a stationary point, the "
+            "normal end on a glove target that no posture matches exactly, since the glove's "
+            "yaw differs from the finger's). `converged %` counts return code 0 only, so it "
+            "is near 0 for KDL whatever the accuracy.\n\n"
+        )
         for r in main_rows:
             if r["variant"].startswith("kdl"):
                 codes = json.dumps(r.get("kdl_return_codes"))
@@ -768,6 +816,29 @@ def write_report(path: Path, meta: dict, main_rows, class_rows, sweep, choice, t
     for r in notes:
         w(f"- {r['variant']} at {r['noise_deg']:g} deg failed: {r.get('kdl_failed')}\n")
     path.write_text("".join(out))
+
+
+def source_state() -> str:
+    """Which code ran: the git commit and whether the package had uncommitted changes (the
+    work tree is shared), or ``$COUPLED_IK_SOURCE`` (e.g. for a clean export of a commit)."""
+    if os.environ.get("COUPLED_IK_SOURCE"):
+        return os.environ["COUPLED_IK_SOURCE"]
+    root = Path(__file__).resolve().parents[1]
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--", "coupled_ik", "benchmarks"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+        ).stdout.strip()
+    except OSError:
+        return "unknown"
+    if not commit:
+        return "unknown (not a git checkout)"
+    return f"git {commit}" + (", with uncommitted changes" if dirty else ", clean")
 
 
 # -- entry point --------------------------------------------------------------------------------
@@ -821,21 +892,24 @@ def run(argv: list[str] | None = None) -> dict:
     current = CoupledSolver(rig.hand).coupling
     current_label = "off" if current is None else f"{current.sigma_deg:g}"
     best = choice["best"].removeprefix("sigma ")
-    sc_best = choice["scores"][choice["best"]]["score_dip_deg"]
-    sc_cur = choice["scores"].get(f"sigma {current_label}", {}).get("score_dip_deg", math.nan)
+    nan = {"pooled": math.nan, "worst_class": math.nan}
+    sc_best = choice["scores"][choice["best"]]
+    sc_cur = choice["scores"].get(f"sigma {current_label}", nan)
     default_note = (
-        f"The current default (`Coupling(ratio=2/3, sigma_deg={current_label})` in "
-        f"`coupled_ik/ik/coupled.py`) scores {sc_cur:.2f} deg at realistic noise; the sweep's "
-        f"best is sigma {best} ({sc_best:.2f} deg)."
+        f"The default at run time (`Coupling(ratio=2/3, sigma_deg={current_label})` in "
+        f"`coupled_ik/ik/coupled.py`) scores pooled {sc_cur['pooled']:.2f}, worst class "
+        f"{sc_cur['worst_class']:.2f} deg at realistic noise; the rule picks sigma {best} "
+        f"(pooled {sc_best['pooled']:.2f}, worst class {sc_best['worst_class']:.2f} deg)."
     )
     if robust is not None:
         levels = ", ".join(f"{n:g}" for n in robust["noise_deg"])
         means = ", ".join(
-            f"{v.removeprefix('sigma ')}: {x:.2f}" for v, x in robust["mean_score_dip_deg"].items()
+            f"{v.removeprefix('sigma ')}: {x['pooled']:.2f} / {x['worst_class']:.2f}"
+            for v, x in robust["scores"].items()
         )
         default_note += (
-            f" Averaged over the plausible noise levels ({levels} deg) the score is {means} "
-            f"deg; best sigma {robust['best'].removeprefix('sigma ')}."
+            f" Averaged over the plausible noise levels ({levels} deg), pooled / worst class: "
+            f"{means} deg; the rule picks sigma {robust['best'].removeprefix('sigma ')}."
         )
     n_idx = np.arange(0, len(session.motion), size["step"])
     sc0 = next(iter(scenarios.values()))
@@ -845,6 +919,7 @@ def run(argv: list[str] | None = None) -> dict:
         "sizes": {k: list(v) if isinstance(v, tuple) else v for k, v in size.items()},
         "date": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "machine": machine_info(),
+        "source": source_state(),
         "load_before": load_before,
         "load_after": load_average(),
         "elapsed_s": elapsed,

@@ -60,8 +60,8 @@ from coupled_ik.errors import CalibrationError, ProfileError, UnknownNameError
 from coupled_ik.models import naming
 from coupled_ik.models.hand import DigitGeometry, HandModel, HandProfile
 from coupled_ik.models.naming import DIGITS, HAND_JOINT_KINDS
-from coupled_ik.models.profile_io import write_text_atomic
 from coupled_ik.models.transforms import rpy_to_matrix
+from coupled_ik.recordings import atomic_open
 
 __all__ = [
     "MODES",
@@ -333,7 +333,8 @@ class HandFitResult:
         )
         path = Path(path)
         try:
-            write_text_atomic(path, text)
+            with atomic_open(path, "w") as f:  # the umask's permissions, unlike mkstemp's
+                f.write(text)
         except OSError as exc:
             raise ProfileError(f"cannot write: {exc.strerror or exc}", str(path)) from None
         return path

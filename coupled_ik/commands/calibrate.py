@@ -272,6 +272,21 @@ def _prepare(path: Path) -> None:
         raise CoupledIKError(f"{path.parent}: cannot create the folder: {exc.strerror}") from None
 
 
+def _write_yaml(path: Path, data: dict, header: str) -> None:
+    """Write YAML atomically with the umask's permissions (what the user's other files get)."""
+    import yaml
+
+    from coupled_ik.errors import ProfileError
+    from coupled_ik.recordings import atomic_open
+
+    text = header + "\n" + yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
+    try:
+        with atomic_open(path, "w") as f:
+            f.write(text)
+    except OSError as exc:
+        raise ProfileError(f"cannot write: {exc.strerror or exc}", str(path)) from None
+
+
 def _positive(value: float, option: str) -> float:
     if not (value > 0 and math.isfinite(value)):
         raise CoupledIKError(f"{option} must be > 0, got {value:g}")
@@ -436,7 +451,9 @@ def _hand(args: argparse.Namespace) -> int:
     _check_metres(args.length, "--length")
     _check_metres(args.breadth, "--breadth")
     if args.hmct is not None:
-        base = HandProfile.load(args.hmct).with_side(args.side)
+        base = HandProfile.load(args.hmct)
+        if args.side == "left":  # HMCT measures in right-hand numbers unless it says so
+            base = base.with_side("left")
         origin = f"HMCT {args.hmct}"
     elif args.length is not None:
         from coupled_ik.models.anthropometry import profile_from_hand_size
@@ -458,7 +475,9 @@ def _hand(args: argparse.Namespace) -> int:
         print(f"hand profile from {origin} ({base.side} hand):")
         print(_lengths_table(base))
         _prepare(path)
-        base.save(path)
+        _write_yaml(
+            path, base.to_dict(), f"# coupled_ik hand profile (SI units: m, rad) from {origin}"
+        )
         print(f"wrote {path}")
         return 0
 
@@ -573,6 +592,6 @@ def _regression(args: argparse.Namespace) -> int:
     if skipped:
         print(f"no bend readings for: {', '.join(skipped)}")
     _prepare(path)
-    cal.save(path)
+    _write_yaml(path, cal.to_dict(), "# coupled_ik regression calibration (rad)")
     print(f"wrote {path}")
     return 0

@@ -38,6 +38,7 @@ import json
 import math
 import os
 import platform
+import resource
 import shutil
 import socket
 import subprocess
@@ -220,6 +221,27 @@ class Client(threading.Thread):
         self.sock.close()
 
 
+_STARTUP_CPU: list[float] = []
+
+
+def startup_cpu_s() -> float:
+    """CPU seconds of ``coupled-ik stream`` that does no work (imports, models, solver): a
+    run whose port does not exist (it stops at opening it), measured once (median of 3)."""
+    if not _STARTUP_CPU:
+        runs = []
+        for _ in range(3):
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            subprocess.run(
+                [sys.executable, "-m", "coupled_ik.cli", "stream", "--port", "/nonexistent/tty",
+                 "--sensors", str(SENSORS), "--no-udp"],
+                capture_output=True, cwd=ROOT, timeout=120,
+            )  # fmt: skip
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            runs.append(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
+        _STARTUP_CPU.append(float(np.median(runs)))
+    return _STARTUP_CPU[0]
+
+
 def free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
@@ -249,8 +271,10 @@ def run_rate(emulator: Path, rate: int, duration: float, work: Path, mode: str) 
         "--udp", f"127.0.0.1:{client.port}", "--duration", str(duration),
         "--summary-json", str(summary_path), "--status-interval", "0",
     ] + MODES[mode]  # fmt: skip
+    cpu_before = resource.getrusage(resource.RUSAGE_CHILDREN)
     try:
         r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=duration + 120)
+        cpu_after = resource.getrusage(resource.RUSAGE_CHILDREN)  # the stream process only
     finally:
         time.sleep(0.2)
         client.done.set()
@@ -267,6 +291,10 @@ def run_rate(emulator: Path, rate: int, duration: float, work: Path, mode: str) 
     client_lost = (seqs[-1] - seqs[0] + 1 - len(seqs)) if seqs else 0
     lat = s["latency"]
     cl = np.asarray(client.latency)
+    # CPU seconds of the whole command (start-up included), less the start-up measured alone
+    cpu = (cpu_after.ru_utime + cpu_after.ru_stime) - (cpu_before.ru_utime + cpu_before.ru_stime)
+    cpu_run = max(cpu - startup_cpu_s(), 0.0)
+    handled = s["solved"] + s["invalid"]
     # the first samples come before the vendor's first datagram: invalid, not a loss
     no_loss = s["device"]["dropped"] == 0 and s["skipped"] == 0 and client_lost == 0
     if mode == "every":  # every sample read is solved; did it keep up with the board?
@@ -294,6 +322,9 @@ def run_rate(emulator: Path, rate: int, duration: float, work: Path, mode: str) 
         "latency_max_ms": lat["max_s"] * 1e3,
         "client_latency_p50_ms": float(np.percentile(cl, 50)) * 1e3 if cl.size else None,
         "client_latency_p99_ms": float(np.percentile(cl, 99)) * 1e3 if cl.size else None,
+        "cpu_s": cpu_run,
+        "cpu_per_sample_ms": 1e3 * cpu_run / handled if handled else None,
+        "cpu_load_pct": 100.0 * cpu_run / s["duration_s"] if s["duration_s"] else None,
         "no_loss": no_loss,
         "emulator": next((ln for ln in emu_err.splitlines() if "produced=" in ln), ""),
     }
@@ -313,6 +344,8 @@ COLUMNS = [
     ("latency_p99_ms", "latency p99 [ms]"),
     ("client_latency_p50_ms", "glove-to-client p50 [ms]"),
     ("client_latency_p99_ms", "glove-to-client p99 [ms]"),
+    ("cpu_per_sample_ms", "CPU per sample [ms]"),
+    ("cpu_load_pct", "CPU [% of a core]"),
     ("converged_pct", "converged [%]"),
     ("no_loss", "no loss"),
 ]
@@ -336,7 +369,18 @@ def headline(rows: list[dict]) -> dict:
     default = [r for r in rows if r["mode"] == "default"]
     at_1k = next((r for r in default if r["rate_hz"] == 1000), None)
     at_100 = next((r for r in default if r["rate_hz"] == 100), None)
+    # the marginal CPU cost of a sample: every sample solved (`every`), at the highest rate
+    # where the driver lost nothing and nearly all were valid (solved, not cheaply rejected)
+    solid = [
+        r for r in rows
+        if r["mode"] == "every" and r["lost_device"] == 0 and r["invalid"] <= 0.01 * r["received"]
+    ]  # fmt: skip
+    top = max(solid, key=lambda r: r["rate_hz"]) if solid else None
+    cpu = top["cpu_per_sample_ms"] if top else None
     return {
+        "cpu_per_sample_ms": cpu,
+        "cpu_per_sample_at_hz": top["rate_hz"] if top else None,
+        "capacity_one_core_hz": 1e3 / cpu if cpu else None,
         "highest_rate_no_loss_hz": best("default"),
         "highest_rate_no_loss_by_mode_hz": {m: best(m) for m in MODES},
         "tested_rates_hz": sorted({r["rate_hz"] for r in rows}),
@@ -388,7 +432,12 @@ def write_results(out: Path, meta: dict, rows: list[dict]) -> None:
         + ", ".join(f"{m} {fmt(v)} Hz" for m, v in h["highest_rate_no_loss_by_mode_hz"].items())
         + f". Rates tested: {', '.join(str(r) for r in h['tested_rates_hz'])} Hz. Above "
         "them the driver still loses nothing in `default` and `newest` (the latency stays "
-        "bounded, some samples are not solved); in `every` the backlog grows.",
+        "bounded, some samples are not solved); in `every` the backlog grows. These rates "
+        "depend on how much CPU the other work on the machine leaves (see the load "
+        "average). Less so the CPU time per sample (the command's CPU seconds, start-up "
+        f"excluded, per sample handled): {fmt(h['cpu_per_sample_ms'])} ms in `every` mode at "
+        f"{fmt(h['cpu_per_sample_at_hz'])} Hz, i.e. about "
+        f"{fmt(h['capacity_one_core_hz'])} Hz on a core of its own (an estimate).",
         "",
         "| " + " | ".join(label for _, label in COLUMNS) + " |",
         "|" + "---|" * len(COLUMNS),

@@ -105,6 +105,7 @@ from benchmarks.peers.kdl import KDLPeer, kdl_available  # noqa: E402
 from coupled_ik import synth  # noqa: E402
 from coupled_ik.compare import Scenario, SolverRunner, compare  # noqa: E402
 from coupled_ik.ik import CoupledSolver, DLSSolver  # noqa: E402
+from coupled_ik.ik.coupled import Coupling  # noqa: E402
 from coupled_ik.ik.regression import (  # noqa: E402
     RegressionCalibration,
     RegressionSolver,
@@ -901,6 +902,14 @@ def write_report(path: Path, meta: dict, data: dict, figs: Sequence[Path]) -> No
         + ", ".join(f"{k} {v}" for k, v in m["versions"].items() if v is not None)
         + ".\n\n"
     )
+    w.append(f"CoupledSolver defaults: `{meta['solver_defaults']['coupled']}` (not tuned here).")
+    if meta.get("git_dirty"):
+        w.append(
+            " Files modified in the shared work tree at run time (not in the commit above): "
+            + ", ".join(f"`{f}`" for f in meta["git_dirty"])
+            + "."
+        )
+    w.append("\n\n")
     w.append(
         "Protocol and error model: see the docstring of `benchmarks/study_replica.py` (summary "
         "below). Angles in degrees. Phi is the paper's angular distance between the mean "
@@ -980,6 +989,23 @@ def _jsonable(x):
     return x
 
 
+def _git_dirty() -> list[str]:
+    """Tracked files modified in the work tree when the benchmark ran (shared work tree)."""
+    import subprocess
+
+    try:
+        out = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=Path(__file__).resolve().parents[1],
+        ).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return []
+    return [line[3:] for line in out.splitlines() if line.strip()]
+
+
 def run(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="3 participants, 1 repetition")
@@ -1045,6 +1071,11 @@ def run(argv: list[str] | None = None) -> dict:
         "load_after": load_average(),
         "elapsed_s": elapsed,
         "error_model": dataclasses.asdict(em),
+        "solver_defaults": {
+            "coupled": repr(Coupling()),
+            "dls": "DLSSolver defaults (damping 0.01, limits clamp, 100 iterations, 1 restart)",
+        },
+        "git_dirty": _git_dirty(),
         "paper": PAPER,
         "tuning": TUNING_RECORD,
         "validation_notes": VALIDATION_NOTES,

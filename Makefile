@@ -16,13 +16,15 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install -q -e ".[test]"
 	touch $(STAMP)
 
-# System packages for the firmware tests: gcc (host build) and gcc-arm-none-eabi (board
-# compile check). Installed with apt-get when missing (root on the project's machines).
+# System packages the tests use: gcc (host build of the firmware codec), gcc-arm-none-eabi
+# (board compile check) and openscad (renders calibration/scad). Installed with apt-get when
+# missing (root on the project's machines).
 system-deps:
-	@command -v gcc >/dev/null && command -v arm-none-eabi-gcc >/dev/null || { \
-	  echo "installing gcc-arm-none-eabi (apt-get)"; \
+	@command -v gcc >/dev/null && command -v arm-none-eabi-gcc >/dev/null \
+	  && command -v openscad >/dev/null || { \
+	  echo "installing gcc, gcc-arm-none-eabi, openscad (apt-get)"; \
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
-	    gcc gcc-arm-none-eabi libnewlib-arm-none-eabi >/dev/null; }
+	    gcc gcc-arm-none-eabi libnewlib-arm-none-eabi openscad >/dev/null; }
 
 # bench-deps, bench, bench-quick (the peers KDL and pink, which the test suite also exercises)
 include benchmarks/bench.mk

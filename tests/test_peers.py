@@ -92,6 +92,29 @@ def test_kdl_as_a_compare_runner_with_an_invalid_frame(right_hand):
 
 
 @needs_kdl
+def test_kdl_stream_from_the_flat_hand_stays_on_the_right_branch(right_hand):
+    # The free motion starts flat: from the straight thumb LMA (no joint limits) lands on the
+    # mirrored branch and the warm start keeps it there; the restart policy (re-solve from
+    # the cold seed when a solution leaves the limits or misses the fingertip) fixes it.
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from benchmarks.scenarios import stream_postures
+
+    qs = stream_postures(right_hand, 2000, seed=0)[:200]  # the speed benchmark's stream
+    sc = Scenario.from_postures("stream", right_hand, qs, mode="stream")
+    thumb = [right_hand.joint_names.index(j) for j in right_hand.digit_joints("thumb")]
+    plain = KDLPeer(right_hand, "lma", options={"restart": False, "clamp": False}).run(
+        right_hand, sc
+    )
+    assert _err_deg(plain.q[:, thumb], qs[:, thumb]).max() > 10.0  # the anomaly
+    for solver in ("lma", "nr_jl"):
+        res = KDLPeer(right_hand, solver).run(right_hand, sc)
+        assert np.all(right_hand.lower - 1e-9 <= res.q) and np.all(res.q <= right_hand.upper + 1e-9)
+        assert np.sqrt(np.mean(_err_deg(res.q, qs) ** 2)) < 2.0  # near-straight fingers
+        # NR_JL still fails on some near-straight frames (held at the previous posture)
+        assert res.converged.mean() > 0.8 and res.notes["restarts"] >= 1
+
+
+@needs_kdl
 def test_a_worker_failure_is_reported_not_raised(right_hand):
     peer = KDLPeer(right_hand, "nr_jl", options={"maxiter": "not a number"})
     res = peer.solve_frames([right_hand.fingertip_frames(None)], "cold")

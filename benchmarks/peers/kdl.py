@@ -76,6 +76,28 @@ class KDLPeer:
     (``"stream"``: each chain warm-started from its previous solution; ``"cold"``: every frame
     from the same seed as :class:`~coupled_ik.ik.dls.DLSSolver`, 25 deg flexions).
 
+    Configured the way a KDL user drives it (the worker's ``POLICY_DEFAULTS``): in a stream,
+    a chain whose warm-started solution leaves the joint limits or misses the fingertip by
+    more than ``reach_tolerance_m`` (3 mm) is solved again from the cold seed and the better
+    result kept, as MoveIt's KDL plugin retries from new seeds. Without it a straight finger
+    (the free motion starts and ends flat) sends NR_JL's pseudo-inverse steps and LMA onto
+    the mirrored branch of the finger (exact fingertip pose, hyperextended joints: LMA has
+    no joint limits), and the warm start holds every later frame there; the 2026-12-12 run
+    measured 16.5 deg (NR_JL) and 15.1 deg (LMA) joint RMSE on clean streams that way,
+    almost all of it the thumb. LMA's angles are wrapped to [-pi, pi) and clamped to the
+    limits.
+
+    What KDL can and cannot do here: both solvers fit the full 6-D fingertip pose with no
+    per-axis weights in the fingertip frame (LMA: one weight per base-frame axis, ``L``;
+    NR_JL: none, metres and radians added as they are), so they cannot trust the flexion
+    angle more than yaw and roll the way CoupledSolver's sigmas do, and have no PIP-DIP
+    coupling or temporal prior. A 4-joint finger reaches a 6-D pose exactly only on
+    noise-free targets: on noisy ones NR_JL never meets its 6-D ``eps`` and runs all
+    ``maxiter`` steps every frame (return code -5, not converged), while LMA stops at the
+    least-squares minimum (-100/-101, counted as converged when the fingertip is within the
+    reach tolerance). ``ChainIkSolverVel_wdls``, the weighted velocity solver that could
+    drop orientation axes, aborts the process on chains with fewer than 6 joints.
+
     Args:
         hand: the hand model (its URDF makes the chains).
         solver: ``"nr_jl"`` or ``"lma"``.
@@ -107,6 +129,7 @@ class KDLPeer:
         self.repeats = int(repeats)
         self.timeout = timeout
         self.seed = seed_configuration(hand)
+        self.reach_tolerance = float(self.options.get("reach_tolerance_m", 3e-3))
         self.last_reply: dict[str, Any] = {}
 
     # -- the worker ------------------------------------------------------------------------
@@ -206,7 +229,10 @@ class KDLPeer:
             "mode": mode,
             "repeats": self.repeats,
         }
-        reply, out = self._call(request, {"targets": targets, "seeds": seeds})
+        arrays = {"targets": targets, "seeds": seeds}
+        if mode == "stream":  # a failed warm start is solved again from the cold seed
+            arrays["restart_seeds"] = np.stack([self.seed[self._index(d)] for d in digits])
+        reply, out = self._call(request, arrays)
         self.last_reply = reply
         nj = len(self.hand.joint_names)
         if not reply.get("ok"):
@@ -223,7 +249,10 @@ class KDLPeer:
         for k, d in enumerate(digits):
             q[:, self._index(d)] = out["q"][:, k, :4]
         q[~ok] = np.nan
-        converged = ok & np.all(out["rc"] == 0, axis=1)
+        # KDL's own success (LMA: also its stationary points on unreachable targets) and the
+        # fingertip within the reach tolerance, as Solution.converged.
+        reached = out["success"] & (out["tip_error"] <= self.reach_tolerance)
+        converged = ok & np.all(reached, axis=1)
         return RunResult(
             q=q,
             frame_time=out["frame_time"],
@@ -232,6 +261,8 @@ class KDLPeer:
             timing="per frame, in a worker process",
             notes={
                 "return_codes": reply.get("return_codes"),
+                "success_codes": reply.get("success_codes"),
+                "restarts": reply.get("restarts"),
                 "kdl_version": reply.get("kdl_version"),
                 "numpy_version": reply.get("numpy_version"),
                 "worker_wall_time_s": reply.get("worker_wall_time"),

@@ -49,13 +49,37 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import PyKDL as kdl
 
+POLICY_DEFAULTS = {
+    # How a KDL user drives the solver (MoveIt's KDL plugin does the same with random seeds):
+    # a warm-started solution is accepted when it is within the joint limits and its
+    # fingertip within reach_tolerance_m of the target; otherwise the chain is solved again
+    # from the cold-start seed and the better of the two kept (in limits first, then the
+    # smaller fingertip error). LMA has no joint limits: its angles are wrapped to
+    # [-pi, pi) and, with clamp, the result is clamped to the limits (a posture the hand can
+    # take; NR_JL clamps inside its iterations). When both miss, the previous frame's
+    # posture is kept if it is closer (what a teleoperation loop does on an IK failure).
+    "restart": True,
+    "reach_tolerance_m": 3e-3,
+    "clamp": True,
+}
+
 SOLVER_DEFAULTS = {
     # KDL's defaults: NR_JL maxiter 100, eps 1e-6; the velocity solver pinv eps 1e-5, 150 its.
-    "nr_jl": {"maxiter": 100, "eps": 1e-6, "vel_eps": 1e-5, "vel_maxiter": 150},
+    "nr_jl": {"maxiter": 100, "eps": 1e-6, "vel_eps": 1e-5, "vel_maxiter": 150, **POLICY_DEFAULTS},
     # KDL's defaults: eps 1e-5, maxiter 500, eps_joints 1e-15; L None = KDL's default weights
     # (1, 1, 1, 0.01, 0.01, 0.01). A given L uses the constructor that crashes under numpy 2.
-    "lma": {"eps": 1e-5, "maxiter": 500, "eps_joints": 1e-15, "L": None},
+    "lma": {"eps": 1e-5, "maxiter": 500, "eps_joints": 1e-15, "L": None, **POLICY_DEFAULTS},
     "fk": {},
+}
+
+SUCCESS_CODES = {
+    # NR_JL succeeds only when the whole 6-D error is below eps: never on a target a 4-joint
+    # finger cannot reach exactly (noisy targets), then it runs maxiter steps and returns -5.
+    "nr_jl": (0,),
+    # LMA minimizes the weighted 6-D error: on a target it cannot reach exactly it stops at
+    # the least-squares minimum with -100 (E_GRADIENT_JOINTS_TOO_SMALL) or -101
+    # (E_INCREMENT_JOINTS_TOO_SMALL), a stationary point like ours.
+    "lma": (0, -100, -101),
 }
 
 
@@ -156,7 +180,7 @@ def make_solver(kind: str, chain, lower, upper, options: dict):
     """``(CartToJnt, keep)``: the bound solve ``(q_init, kdl.Frame, q_out) -> return code`` and
     the KDL objects it uses, to keep alive as long as it is called."""
     if kind == "nr_jl":
-        fk = kdl.ChainFkSolverPos_recursive(chain)
+        fk = kdl.ChainFkSolverPos_recursive(chain)  # NR_JL's own
         vel = kdl.ChainIkSolverVel_pinv(chain, options["vel_eps"], int(options["vel_maxiter"]))
         ik = kdl.ChainIkSolverPos_NR_JL(
             chain, _jnt(lower), _jnt(upper), fk, vel, int(options["maxiter"]), options["eps"]
@@ -174,6 +198,66 @@ def make_solver(kind: str, chain, lower, upper, options: dict):
             )
         return ik.CartToJnt, (ik, chain)
     raise ValueError(f"unknown solver {kind!r}; valid: nr_jl, lma, fk")
+
+
+class Driver:
+    """One chain's solve with the policy of :data:`POLICY_DEFAULTS` around KDL's CartToJnt.
+
+    ``solve(q_init, F_target)`` returns ``(q, return code, restarted, fingertip error m)``;
+    the return code is that of the kept solution.
+    """
+
+    def __init__(self, kind, cart_to_jnt, chain, lower, upper, options, restart_seed):
+        self.kind = kind
+        self.cart_to_jnt = cart_to_jnt
+        self.n = chain.getNrOfJoints()
+        self.fk = kdl.ChainFkSolverPos_recursive(chain)
+        self.lower = list(lower)
+        self.upper = list(upper)
+        self.success = SUCCESS_CODES[kind]
+        self.restart = bool(options.get("restart")) and restart_seed is not None
+        self.seed = None if restart_seed is None else _jnt(restart_seed)
+        self.tolerance = float(options.get("reach_tolerance_m", 3e-3))
+        self.clamp = bool(options.get("clamp")) and kind == "lma"
+
+    def _once(self, q_init, F):
+        q = kdl.JntArray(self.n)
+        code = self.cart_to_jnt(q_init, F, q)
+        in_limits = True
+        for i in range(self.n):
+            v = q[i]
+            if self.kind == "lma":  # no limits in LMA: angles may wind past +-pi
+                v = math.remainder(v, 2.0 * math.pi)
+            if v < self.lower[i] - 1e-9 or v > self.upper[i] + 1e-9:
+                in_limits = False
+                if self.clamp:
+                    v = min(max(v, self.lower[i]), self.upper[i])
+            q[i] = v
+        reached = kdl.Frame()
+        self.fk.JntToCart(q, reached)
+        err = (reached.p - F.p).Norm()
+        return q, code, in_limits, err
+
+    def solve(self, q_init, F):
+        q, code, in_limits, err = self._once(q_init, F)
+        if not self.restart or (in_limits and err <= self.tolerance):
+            return q, code, False, err
+        q2, code2, in_limits2, err2 = self._once(self.seed, F)
+        best = min(((not in_limits, err, 0), (not in_limits2, err2, 1)), key=lambda c: (c[0], c[1]))
+        if best[1] > self.tolerance:
+            # Both missed (NR_JL's full pseudo-inverse steps near a straight finger flip it
+            # against a limit): keep the previous frame's posture if it is closer.
+            reached = kdl.Frame()
+            self.fk.JntToCart(q_init, reached)
+            err0 = (reached.p - F.p).Norm()
+            if err0 < best[1]:
+                held = kdl.JntArray(self.n)
+                for i in range(self.n):
+                    held[i] = q_init[i]
+                return held, code if best[2] == 0 else code2, True, err0
+        if best[2] == 1:
+            return q2, code2, True, err2
+        return q, code, True, err
 
 
 def run(request: dict) -> dict:
@@ -208,10 +292,22 @@ def run(request: dict) -> dict:
 
     targets = np.load(request["targets"])
     seeds = np.load(request["seeds"])
+    restart_seeds = np.load(request["restart_seeds"]) if "restart_seeds" in request else None
     n_frames, n_chains = targets.shape[:2]
     made = [make_solver(kind, ch, lo, hi, options) for ch, lo, hi in chains]
-    solve = [m[0] for m in made]
     sizes = [ch.getNrOfJoints() for ch, _, _ in chains]
+    drivers = [
+        Driver(
+            kind,
+            m[0],
+            ch,
+            lo,
+            hi,
+            options,
+            None if restart_seeds is None else restart_seeds[ci][: sizes[ci]],
+        )
+        for ci, (m, (ch, lo, hi)) in enumerate(zip(made, chains))
+    ]
     width = max(sizes)
     mode = request.get("mode", "stream")
     repeats = int(request.get("repeats", 1))
@@ -219,6 +315,8 @@ def run(request: dict) -> dict:
     chain_times = np.full((repeats, n_frames, n_chains), np.nan)
     q_out = np.full((n_frames, n_chains, width), np.nan)
     rc = np.zeros((n_frames, n_chains), dtype=np.int64)
+    restarted = np.zeros((n_frames, n_chains), dtype=bool)
+    tip_error = np.full((n_frames, n_chains), np.nan)
     valid = np.all(np.isfinite(targets.reshape(n_frames, -1)), axis=1)
     clock = time.perf_counter
     for r in range(repeats):
@@ -232,11 +330,12 @@ def run(request: dict) -> dict:
             for ci in range(n_chains):
                 t0 = clock()
                 q_init = prev[ci] if mode == "stream" else _jnt(seeds[n, ci][: sizes[ci]])
-                q_sol = kdl.JntArray(sizes[ci])
-                code = solve[ci](q_init, _frame(targets[n, ci]), q_sol)
+                q_sol, code, again, err = drivers[ci].solve(q_init, _frame(targets[n, ci]))
                 chain_times[r, n, ci] = clock() - t0
                 if r == 0:
                     rc[n, ci] = code
+                    restarted[n, ci] = again
+                    tip_error[n, ci] = err
                     q_out[n, ci, : sizes[ci]] = [q_sol[i] for i in range(sizes[ci])]
                 prev[ci] = q_sol
             frame_times[r, n] = clock() - t_frame
@@ -246,9 +345,14 @@ def run(request: dict) -> dict:
         frame_time=np.median(frame_times, axis=0),
         chain_time=np.median(chain_times, axis=0),
         rc=rc,
+        success=np.isin(rc, SUCCESS_CODES[kind]),
+        restarted=restarted,
+        tip_error=tip_error,
     )
     codes, counts = np.unique(rc[valid], return_counts=True)
     reply["return_codes"] = {str(int(c)): int(k) for c, k in zip(codes, counts)}
+    reply["success_codes"] = list(SUCCESS_CODES[kind])
+    reply["restarts"] = int(restarted[valid].sum())
     reply["frames"] = int(valid.sum())
     return reply
 

@@ -526,6 +526,7 @@ def run(argv: list[str] | None = None) -> dict:
     size = SIZES["quick" if args.quick else "full"]
     hand = HandModel.default("right")
     glove = GloveModel.default()
+    machine = _machine()  # before the run: the code that runs is the code described
     t0 = time.perf_counter()
     drift_runs, e2e_runs = [], []
     for seed in size["seeds"]:
@@ -554,7 +555,7 @@ def run(argv: list[str] | None = None) -> dict:
     data = {
         "command": command,
         "date": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
-        "machine": _machine(),
+        "machine": machine,
         "run_time_s": elapsed,
         "settings": {
             **size,

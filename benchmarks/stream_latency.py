@@ -429,7 +429,10 @@ def write_results(out: Path, meta: dict, rows: list[dict]) -> None:
         "",
         f"**Highest rate sustained with no loss (default policy): "
         f"{fmt(h['highest_rate_no_loss_hz'])} Hz**; by policy: "
-        + ", ".join(f"{m} {fmt(v)} Hz" for m, v in h["highest_rate_no_loss_by_mode_hz"].items())
+        + ", ".join(
+            f"{m} {'none of the rates' if v is None else f'{fmt(v)} Hz'}"
+            for m, v in h["highest_rate_no_loss_by_mode_hz"].items()
+        )
         + f". Rates tested: {', '.join(str(r) for r in h['tested_rates_hz'])} Hz. Above "
         "them the driver still loses nothing in `default` and `newest` (the latency stays "
         "bounded, some samples are not solved); in `every` the backlog grows. These rates "

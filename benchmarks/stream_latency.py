@@ -457,6 +457,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quick", action="store_true", help="two rates, 3 s each")
     p.add_argument("--rates", type=int, nargs="+", metavar="HZ", help="emulator rates to test")
     p.add_argument("--duration", type=float, metavar="S", help="seconds per rate")
+    p.add_argument(
+        "--modes", nargs="+", choices=list(MODES), metavar="MODE",
+        help=f"catch-up policies to run ({', '.join(MODES)}; default: all)",
+    )  # fmt: skip
     p.add_argument("--out", type=Path, help="results file stem (default: results/stream_latency)")
     args = p.parse_args(argv)
     size = dict(SIZES["quick" if args.quick else "full"])
@@ -472,7 +476,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="stream_latency.") as tmp:
         work = Path(tmp)
         emulator = build_emulator(work / "build")
-        for mode in MODES:
+        for mode in args.modes or MODES:
             for rate in size["rates"]:
                 row = run_rate(emulator, rate, size["duration"], work, mode)
                 rows.append(row)

@@ -1,0 +1,37 @@
+"""benchmarks/stream_latency.py end to end at small size: one rate, one policy."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from benchmarks import stream_latency  # noqa: E402
+
+pytestmark = [
+    pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals are POSIX"),
+    pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc for the emulator"),
+]
+
+
+def test_one_rate_writes_the_tables(tmp_path):
+    out = tmp_path / "stream"
+    argv = ["--rates", "200", "--duration", "1.5", "--modes", "default", "--out", str(out)]
+    assert stream_latency.main(argv) == 0
+    data = json.loads(out.with_suffix(".json").read_text())
+    (row,) = data["rows"]
+    assert row["mode"] == "default" and row["rate_hz"] == 200
+    assert row["received"] > 0.5 * 200 * 1.5 and row["solved"] > 0.5 * row["received"]
+    assert row["client_received"] == row["published"] > 0  # every datagram reached the client
+    assert 0 < row["latency_p50_ms"] <= row["latency_p99_ms"] < 1000
+    assert row["cpu_per_sample_ms"] > 0 and data["machine"]["cores"] >= 1
+    assert data["headline"]["tested_rates_hz"] == [200]
+    md = out.with_suffix(".md").read_text()
+    assert "Highest rate sustained with no loss" in md and "| default | 200 |" in md
+    assert data["command"].endswith("--modes default --out " + str(out))

@@ -10,7 +10,7 @@ The file is a recording as ``coupled-ik solve`` reads it (``coupled_ik.recording
 - ``valid``: 0 for a sample that must not be used as is (a value outside the calibrated
   range, NaN, stale vendor data, a channel map that does not match).
 
-Samples are kept in memory (8 bytes per value: about 0.6 MB per minute at 500 Hz with 20
+Samples are kept in memory (8 bytes per value: about 5 MB per minute at 500 Hz with 21
 columns) and written once at the end, atomically: Ctrl-C (or SIGTERM) stops the recording
 and writes everything received; a second Ctrl-C aborts without writing, and a crash never
 leaves a truncated file under the output name. Device faults (an unplugged board, a silent

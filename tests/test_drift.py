@@ -31,7 +31,7 @@ from coupled_ik.pipeline import (  # noqa: E402
     Pipeline,
     make_alignment_tracker,
 )
-from coupled_ik.recordings import read_table, write_table  # noqa: E402
+from coupled_ik.recordings import read_table  # noqa: E402
 
 RATE = 50.0
 
@@ -189,18 +189,16 @@ def test_a_solver_on_glove_readings_cannot_track(right_hand, glove):
         Pipeline(right_hand, glove, solver, alignment_tracker=True)
 
 
-def test_cli_track_alignment(right_hand, glove, tmp_path, capsys):
-    motion = synth.power_grasp(right_hand, n_grasps=2, rate=RATE)
-    X0 = default_alignment("right")
-    X = synth.slipping_alignment(X0, motion.time, [0.0, 0.0, 0.004])
+def test_cli_track_alignment(tmp_path, capsys):
     rec = tmp_path / "slip.csv"
-    write_table(rec, synth.simulate_recording(right_hand, glove, X, motion))
+    assert main(["simulate", "-o", str(rec), "--motion", "grasp", "--rate", "50",
+                 "--slip-mm", "0", "0", "4", "--slip-deg", "1", "0", "0"]) == 0  # fmt: skip
     out = tmp_path / "out.csv"
     args = ["solve", str(rec), "-o", str(out), "--no-progress", "--track-alignment"]
     assert main([*args, "--track-rate", "1"]) == 0
     assert "alignment tracking: drift" in capsys.readouterr().out
     res = read_table(out)
-    assert np.nanmax(res[DRIFT_TRANSLATION_COLUMN]) > 0.0
+    assert np.nanmax(res[DRIFT_TRANSLATION_COLUMN]) > 0.001  # it moved with the 4 mm slip
     assert np.all(np.isfinite(res[DRIFT_ROTATION_COLUMN]))
     assert main(["solve", str(rec), "-o", str(out), "--no-progress", "--track-rate", "1"]) == 2
     assert "--track-rate needs --track-alignment" in capsys.readouterr().err

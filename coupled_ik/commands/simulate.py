@@ -57,6 +57,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="constant sensor bias, degrees (default 0)",
     )
     p.add_argument("--tremor", action="store_true", help="add physiological tremor (8-12 Hz)")
+    p.add_argument(
+        "--slip-mm",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        help="the glove slips on the hand by this translation (mm, palm axes: x radial, y "
+        "dorsal, z distal) over the recording, at a constant rate (see docs/drift.md)",
+    )
+    p.add_argument(
+        "--slip-deg",
+        type=float,
+        nargs=3,
+        metavar=("RX", "RY", "RZ"),
+        help="... and turns by this rotation vector (deg, palm axes, about the glove base)",
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument(
         "--sensors",
@@ -125,6 +140,13 @@ def run(args: argparse.Namespace) -> int:
     glove = common.load_glove(args, hand.side)
     T_palm_glove = common.load_alignment(args, hand.side)
     motion = make_motion(args.motion, hand, args.rate, args.seed, args.duration, args.tremor)
+    if args.slip_mm is not None or args.slip_deg is not None:
+        T_palm_glove = synth.slipping_alignment(
+            T_palm_glove,
+            motion.time,
+            [v * 1e-3 for v in args.slip_mm or (0.0, 0.0, 0.0)],
+            [math.radians(v) for v in args.slip_deg or (0.0, 0.0, 0.0)],
+        )
     cols = synth.simulate_recording(
         hand,
         glove,

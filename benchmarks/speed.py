@@ -19,8 +19,14 @@ What it measures, all through the public API (``solver.solve`` per frame, timed 
 2. Cost against the number of digits (1..5, streaming).
 3. Cost against the number of frames (streaming batches of growing size; wall time included,
    which for KDL contains the worker process start and the file exchange).
-4. Where CoupledSolver's time goes: PlaCo's QP steps against the Python around them, and two
-   measured what-ifs (the step tolerance; tasks of absent digits).
+4. Where CoupledSolver's time goes: PlaCo's QP steps against the Python around them, the
+   batch path of recordings (``solve_trajectory``), and two measured what-ifs (the step
+   tolerance; one QP step per digit against one for the whole hand).
+5. ``coupled-ik solve`` end to end, as a user runs it: a subprocess on a simulated glove
+   recording (free motion at 100 Hz with 0.5 deg sensor noise, the demo's), I/O, model
+   loading and interpreter start included, fps = frames / wall time; ``--jobs 1`` and
+   ``--jobs 2``; 1 000, 10 000 and 100 000 frames, and 1..5 digits (recordings with only
+   those digits' glove columns).
 
 The machine is shared with other work: every timing is a median over ``--repeats`` runs of each
 frame, and the load average is recorded before and after.
@@ -64,9 +70,24 @@ SIZES = {
         "repeats": 3,
         "digits_frames": 500,
         "frames": (100, 1000, 10000),
+        "e2e_frames": (1000, 10000, 100000),
+        "e2e_digits_frames": 10000,
+        "e2e_jobs": (1, 2),
     },
-    "quick": {"stream": 40, "cold": 10, "repeats": 1, "digits_frames": 20, "frames": (10, 100)},
+    "quick": {
+        "stream": 40,
+        "cold": 10,
+        "repeats": 1,
+        "digits_frames": 20,
+        "frames": (10, 100),
+        "e2e_frames": (200, 5000),
+        "e2e_digits_frames": 200,
+        "e2e_jobs": (1, 2),
+    },
 }
+
+SLOW_IN_FRAMES_TABLE = {"dls": 1000}
+"""Variants left out of the frames table above this many frames (DLS: 13 ms a frame)."""
 
 DIGIT_ORDER = ("index", "middle", "ring", "little", "thumb")
 FLOOR, KDL_REF = "analytic_batch", "kdl_nr_jl"
@@ -177,7 +198,8 @@ def frames_table(hand, vs, size, seed) -> Comparison:
     q_all = stream_postures(hand, max(size["frames"]), seed=seed + 4)
     for n in size["frames"]:
         sc = Scenario.from_postures(f"{n} frames", hand, q_all[:n], mode="stream")
-        t = compare(hand, picked, [sc], repeats=1)
+        run = {k: v for k, v in picked.items() if n <= SLOW_IN_FRAMES_TABLE.get(k, n)}
+        t = compare(hand, run, [sc], repeats=1)
         for r in t.rows:
             r["frames_per_s_wall"] = n / r["wall_s"] if r.get("wall_s") else math.nan
         rows += t.rows
@@ -220,9 +242,11 @@ def profile_coupled(hand, size, seed) -> dict:
     per_repeat = []
     for _ in range(size["repeats"]):
         solver = CoupledSolver(hand)
-        ik = _Timed(solver.ik, ("solve",))
+        iks = {d: _Timed(ik, ("solve",)) for d, ik in solver._iks.items()}
+        solver._iks = iks
+        solver._ik_list = list(iks.values())
         robot = _Timed(solver.robot, ("update_kinematics",))
-        solver.ik, solver.robot = ik, robot
+        solver.robot = robot
         parts = {}
         for name in ("_check_targets", "_quality_from_robot", "_configure", "_set_q"):
             timed = _Timed(solver, (name,))
@@ -237,9 +261,11 @@ def profile_coupled(hand, size, seed) -> dict:
             iters += sol.iterations
         total = time.perf_counter() - t0
         n = len(frames)
+        qp = sum(t._acc["solve"] for t in iks.values())
+        steps = sum(t._calls["solve"] for t in iks.values())
         rec = {
             "total": total / n,
-            "qp_steps (PlaCo ik.solve)": ik._acc["solve"] / n,
+            "qp_steps (PlaCo ik.solve)": qp / n,
             "update_kinematics": robot._acc["update_kinematics"] / n,
         }
         for name, t in parts.items():
@@ -248,19 +274,36 @@ def profile_coupled(hand, size, seed) -> dict:
             v for k, v in rec.items() if k != "total"
         )
         rec["iterations_per_frame"] = iters / n
-        rec["us_per_qp_step"] = ik._acc["solve"] / max(ik._calls["solve"], 1)
+        rec["digit_steps_per_frame"] = steps / n
+        rec["us_per_qp_step"] = qp / max(steps, 1)
+        # The batch path of recordings on the same frames: one call for the whole stream.
+        batch = CoupledSolver(hand)
+        targets = {d: np.stack([f[d] for f in frames]) for d in frames[0]}
+        t0 = time.perf_counter()
+        batch.solve_trajectory(targets, q0=q[0])
+        rec["batch path (solve_trajectory), total"] = (time.perf_counter() - t0) / n
         per_repeat.append(rec)
     keys = per_repeat[0].keys()
     out = {k: float(np.median([r[k] for r in per_repeat])) for k in keys}
-    # A bare QP step with the same task set, repeated in place (no Python in between).
+    # A bare QP step of each digit, repeated in place (no Python in between).
     solver = CoupledSolver(hand)
     solver.solve(frames[0], q[0])
     reps = 2000 if size is SIZES["full"] else 200
     t0 = time.perf_counter()
     for _ in range(reps):
-        solver.ik.solve(False)
+        for ik in solver._ik_list:
+            ik.solve(False)
     out["bare_ik_solve_us"] = (time.perf_counter() - t0) / reps * 1e6
     return out
+
+
+NOT_PARTS = (
+    "iterations_per_frame",
+    "digit_steps_per_frame",
+    "us_per_qp_step",
+    "bare_ik_solve_us",
+    "batch path (solve_trajectory), total",
+)
 
 
 def coupled_what_if(hand, size, seed) -> tuple[Comparison, list[dict]]:
@@ -268,9 +311,9 @@ def coupled_what_if(hand, size, seed) -> tuple[Comparison, list[dict]]:
 
     1. The step tolerance (default 1e-7 rad on the largest joint step) against iterations,
        latency and joint error, streaming clean and noisy targets.
-    2. The cost of one bare PlaCo QP step against the digits whose tasks exist: CoupledSolver
-       keeps every digit's tasks and zeroes the weights of absent digits; here the absent
-       digits' tasks are removed from a solver instance.
+    2. One bare PlaCo QP step (repeated in place) of CoupledSolver's per-digit problems
+       against one QP for the whole hand with the same tasks (what CoupledSolver solved up to
+       commit 11d5e3a): the digits share no joint, so the two take the same steps.
     """
     q = stream_postures(hand, size["digits_frames"], seed=seed)
     clean = Scenario.from_postures("stream", hand, q, mode="stream")
@@ -282,33 +325,135 @@ def coupled_what_if(hand, size, seed) -> tuple[Comparison, list[dict]]:
         for tol in (1e-7, 1e-6, 1e-5, 1e-4)
     }
     table = compare(hand, vs, [clean, noisy], repeats=size["repeats"])
-    frames = [hand.fingertip_frames(x) for x in q[:20]]
+    frame = hand.fingertip_frames(q[10])
     reps = 2000 if size is SIZES["full"] else 200
+    solver = CoupledSolver(hand)
+    solver.solve(frame, q[10])
+    whole = _whole_hand_qp(solver, frame)
+    problems = [(d, [solver._iks[d]]) for d in DIGIT_ORDER]
+    problems.append(("all five digits, one QP each", [solver._iks[d] for d in DIGIT_ORDER]))
+    problems.append(("whole hand, one QP (20 joints)", [whole]))
     steps = []
-    for k in range(1, 6):
-        solver = CoupledSolver(hand)
-        solver.solve(frames[10], q[10])
-        keep = DIGIT_ORDER[:k]
-        for d in DIGIT_ORDER[k:]:
-            solver.ik.remove_task(solver._pos_tasks[d])
-            for task in solver._ori_tasks[d]:
-                solver.ik.remove_task(task)
-            if d in solver._gear_tasks:
-                solver.ik.remove_task(solver._gear_tasks[d])
+    for label, iks in problems:
         times = []
         for _ in range(size["repeats"]):
             t0 = time.perf_counter()
             for _ in range(reps):
-                solver.ik.solve(False)
+                for ik in iks:
+                    ik.solve(False)
             times.append((time.perf_counter() - t0) / reps)
         steps.append(
             {
-                "digits_with_tasks": ", ".join(keep),
-                "tasks": solver.ik.tasks_count(),
+                "problem": label,
+                "tasks": sum(ik.tasks_count() for ik in iks),
                 "bare_step_us": float(np.median(times) * 1e6),
             }
         )
     return table, steps
+
+
+def _whole_hand_qp(solver: CoupledSolver, frame):
+    """One PlaCo KinematicsSolver for all 20 joints with CoupledSolver's tasks and weights."""
+    import placo
+
+    from coupled_ik.models import naming
+
+    hand = solver.hand
+    ik = placo.KinematicsSolver(solver.robot)
+    ik.mask_fbase(True)
+    ik.enable_joint_limits(True)
+    for name in solver.robot.joint_names():
+        if name not in hand.joint_names:
+            ik.mask_dof(name)
+    for d in DIGIT_ORDER:
+        T = solver.T_world_palm @ frame[d]
+        tip = naming.hand_tip_frame(d)
+        ik.add_position_task(tip, T[:3, 3]).configure(f"{d}_p", "soft", solver.w_position)
+        flex, yaw = ("y", "x") if d == "thumb" else ("x", "y")
+        for axis, w in zip((flex, yaw, "z"), solver.w_axis):
+            t = ik.add_orientation_task(tip, T[:3, :3])
+            t.mask.set_axises(axis, "local")
+            t.configure(f"{d}_o{axis}", "soft", w)
+    for f, r in solver.coupling.ratios().items() if solver.coupling else ():
+        g = ik.add_gear_task()
+        g.set_gear(naming.hand_joint(f, "distal"), naming.hand_joint(f, "middle"), r)
+        g.configure(f"{f}_coupling", "soft", solver.coupling.weight)
+    prior = ik.add_joints_task()
+    prior.set_joints(dict.fromkeys(hand.joint_names, 0.0))
+    prior.configure("prior", "soft", solver.w_rest)
+    return ik
+
+
+# -- coupled-ik solve, end to end ---------------------------------------------------------------
+E2E_MOTION = ("--motion", "free", "--noise-deg", "0.5")
+
+
+def _cli(args: list[str], **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "coupled_ik.cli", *args],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=Path(__file__).resolve().parents[1],
+        **kw,
+    )
+
+
+def end_to_end(size, seed, workdir: Path) -> list[dict]:
+    """``coupled-ik solve`` on simulated recordings in a subprocess, timed from outside."""
+    from coupled_ik.models.naming import GLOVE_JOINT_NAMES, glove_joint, glove_joint_kinds
+    from coupled_ik.recordings import read_table, write_table
+
+    rows = []
+    n_max = max(*size["e2e_frames"], size["e2e_digits_frames"])
+    full = workdir / "free.csv"
+    _cli(
+        ["simulate", "-o", str(full), *E2E_MOTION, "--seed", str(seed)]
+        + ["--duration", f"{(n_max - 1) / 100.0:.2f}"]
+    )
+    rec = read_table(full)
+    recordings = {}
+    for n in size["e2e_frames"]:
+        path = workdir / f"free_{n}.csv"
+        write_table(path, {k: rec[k][:n] for k in rec.names})
+        recordings[(n, len(DIGIT_ORDER))] = path
+    n = size["e2e_digits_frames"]
+    for k in range(1, len(DIGIT_ORDER) + 1):
+        if (n, k) in recordings:
+            continue
+        keep = {glove_joint(d, j) for d in DIGIT_ORDER[:k] for j in glove_joint_kinds(d)}
+        cols = {c: rec[c][:n] for c in rec.names if c not in GLOVE_JOINT_NAMES or c in keep}
+        path = workdir / f"free_{n}_{k}digits.csv"
+        write_table(path, cols)
+        recordings[(n, k)] = path
+    for (n, k), path in sorted(recordings.items()):
+        for jobs in size["e2e_jobs"]:
+            if k < len(DIGIT_ORDER) and jobs != 1:
+                continue
+            out = workdir / "solved.csv"
+            load = load_average()
+            t0 = time.perf_counter()
+            proc = _cli(["solve", str(path), "-o", str(out), "--no-progress", "-j", str(jobs)])
+            wall = time.perf_counter() - t0
+            solved = read_table(out)
+            text = proc.stdout
+            inner = float(text.split("frames/s (")[1].split(" s)")[0])
+            rows.append(
+                {
+                    "frames": n,
+                    "digits": k,
+                    "jobs": jobs,
+                    "wall_s": wall,
+                    "fps_end_to_end": n / wall,
+                    "solve_s": inner,
+                    "fps_solve_only": n / inner,
+                    "io_and_startup_s": wall - inner,
+                    "converged_pct": 100.0 * float(np.mean(solved["converged"])),
+                    "iterations_mean": float(np.mean(solved["iterations"])),
+                    "load_before": load,
+                }
+            )
+    return rows
 
 
 # -- report -------------------------------------------------------------------------------------
@@ -342,8 +487,101 @@ def pivot(table: Comparison, value: str, fmt: str = "{:,.0f}") -> str:
     return "\n".join(lines) + "\n"
 
 
+def _p50(main: Comparison, variant: str, scenario: str = "stream") -> float:
+    rows = [r for r in main.rows if r["variant"] == variant and r["scenario"] == scenario]
+    return rows[0]["latency_p50_us"] if rows else math.nan
+
+
+def _rmse(main: Comparison, variant: str, scenario: str = "stream") -> float:
+    rows = [r for r in main.rows if r["variant"] == variant and r["scenario"] == scenario]
+    return rows[0]["rmse_all_deg"] if rows else math.nan
+
+
+def add_ratios(e2e: list[dict], main: Comparison) -> None:
+    floor, kdl = _p50(main, FLOOR), _p50(main, KDL_REF)
+    for r in e2e:
+        r["us_per_frame_end_to_end"] = 1e6 / r["fps_end_to_end"]
+        r["x_floor"] = r["us_per_frame_end_to_end"] / floor if floor else math.nan
+        r["x_kdl"] = r["us_per_frame_end_to_end"] / kdl if kdl else math.nan
+
+
+def targets(main: Comparison, e2e: list[dict]) -> list[tuple[str, str, str]]:
+    """The issue's speed targets: (target, measured, met?)."""
+    out = []
+    for sc, label in (("stream", "clean"), ("stream_noisy", "noisy")):
+        for kdl in ("kdl_nr_jl", "kdl_lma"):
+            k = _p50(main, kdl, sc)
+            if not math.isfinite(k):
+                continue
+            c, e_c, e_k = (
+                _p50(main, "coupled", sc),
+                _rmse(main, "coupled", sc),
+                _rmse(main, kdl, sc),
+            )
+            met = c < k and e_c <= e_k
+            out.append(
+                (
+                    f"streaming full hand ({label}) faster than {kdl} at equal or better accuracy",
+                    f"p50 {c:,.0f} us vs {k:,.0f} us; joint RMSE {e_c:.2f} vs {e_k:.2f} deg",
+                    "met" if met else "not met",
+                )
+            )
+    pink, c = _p50(main, "pink"), _p50(main, "coupled")
+    if math.isfinite(pink):
+        out.append(
+            (
+                ">= 10x faster than pink (streaming, clean)",
+                f"p50 {c:,.0f} us vs {pink:,.0f} us: {pink / c:.1f}x",
+                "met" if pink >= 10 * c else "not met",
+            )
+        )
+    big = [r for r in e2e if r["digits"] == len(DIGIT_ORDER)]
+    if big:
+        n = max(r["frames"] for r in big)
+        for r in (r for r in big if r["frames"] == n):
+            out.append(
+                (
+                    f"`coupled-ik solve` > 5 000 frames/s end to end ({n:,} frames, "
+                    f"--jobs {r['jobs']})",
+                    f"{r['fps_end_to_end']:,.0f} frames/s ({r['wall_s']:.1f} s wall)",
+                    "met" if r["fps_end_to_end"] > 5000 else "not met",
+                )
+            )
+    return out
+
+
+E2E_COLUMNS = (
+    "frames",
+    "digits",
+    "jobs",
+    "wall_s",
+    "fps_end_to_end",
+    "us_per_frame_end_to_end",
+    "x_floor",
+    "x_kdl",
+    "solve_s",
+    "fps_solve_only",
+    "io_and_startup_s",
+    "converged_pct",
+    "iterations_mean",
+    "load_before",
+)
+
+
+def _table(rows: list[dict], columns) -> str:
+    def cell(v):
+        if isinstance(v, float):
+            return f"{v:,.2f}" if abs(v) < 100 else f"{v:,.0f}"
+        return str(v)
+
+    lines = ["| " + " | ".join(columns) + " |", "|---" * len(columns) + "|"]
+    for r in rows:
+        lines.append("| " + " | ".join(cell(r.get(c, "")) for c in columns) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def write_report(
-    path_md: Path, meta: dict, main: Comparison, digits, frames, prof, what_if, steps
+    path_md: Path, meta: dict, main: Comparison, digits, frames, prof, what_if, steps, e2e
 ) -> None:
     out = []
     w = out.append
@@ -375,6 +613,17 @@ def write_report(
         "process start and file exchange excluded (they are in `wall_s` of the frames table). "
         "`analytic_batch` solves all frames of a scenario in one vectorized call per digit; "
         "its per-frame time is the batch time divided by the frames (the floor).\n\n"
+    )
+    w("## Targets (issue 5)\n\n| target | measured | |\n|---|---|---|\n")
+    for t, m, ok in targets(main, e2e):
+        w(f"| {t} | {m} | {ok} |\n")
+    w(
+        "\nKDL is configured as a KDL user drives it (benchmarks/peers/kdl.py: re-solve from the "
+        "cold seed when a warm-started chain leaves the limits or misses by more than 3 mm, "
+        "MoveIt-style); its per-frame time is measured inside its worker process. "
+        "CoupledSolver's per-frame latency is `solver.solve` through the public API (a "
+        "`Solution` per frame); recordings take the batch path (`solve_trajectory`, see the "
+        "profile below).\n\n"
     )
     for sc, title in (
         ("stream", "Full hand, streaming (warm starts), clean targets"),
@@ -415,13 +664,18 @@ def write_report(
     w("\n## Where CoupledSolver's time goes (streaming, full hand, us per frame)\n\n")
     w("| part | us per frame |\n|---|---|\n")
     for k, v in prof.items():
-        if k in ("iterations_per_frame", "us_per_qp_step", "bare_ik_solve_us"):
+        if k in NOT_PARTS:
             continue
         w(f"| {k} | {v * 1e6:.1f} |\n")
     w(
-        f"\n{prof['iterations_per_frame']:.2f} QP steps per frame, "
-        f"{prof['us_per_qp_step'] * 1e6:.1f} us per `ik.solve(True)` call in the stream; a bare "
-        f"`ik.solve(False)` repeated in place takes {prof['bare_ik_solve_us']:.1f} us.\n"
+        f"\nThrough `solver.solve(targets, q0)` per frame (a `Solution` each). "
+        f"{prof['iterations_per_frame']:.2f} rounds of QP steps per frame (the slowest "
+        f"digit's), {prof['digit_steps_per_frame']:.2f} digit steps, "
+        f"{prof['us_per_qp_step'] * 1e6:.1f} us per digit's `ik.solve(True)` in the stream; "
+        f"bare `ik.solve(False)` of all five digits repeated in place: "
+        f"{prof['bare_ik_solve_us']:.1f} us. The batch path of recordings "
+        f"(`solve_trajectory`, what `coupled-ik solve` runs) on the same frames: "
+        f"{prof['batch path (solve_trajectory), total'] * 1e6:.1f} us per frame.\n"
     )
     w("\nWhat-if 1, the step tolerance (streaming, full hand):\n\n")
     w(
@@ -439,12 +693,29 @@ def write_report(
         )
     )
     w(
-        "\nWhat-if 2, one bare PlaCo QP step against the digits whose tasks exist "
-        "(CoupledSolver keeps all five digits' tasks, absent digits at weight 0):\n\n"
+        "\nWhat-if 2, one bare PlaCo QP step (repeated in place): CoupledSolver's per-digit "
+        "problems (4 joints each, the other joints masked) against one QP for the whole hand "
+        "with the same tasks. The digits share no joint, so both take the same steps; per "
+        "digit, a digit that has converged stops stepping while another one goes on.\n\n"
     )
-    w("| digits with tasks | tasks | us per bare step |\n|---|---|---|\n")
+    w("| problem | tasks | us per bare step |\n|---|---|---|\n")
     for r in steps:
-        w(f"| {r['digits_with_tasks']} | {r['tasks']} | {r['bare_step_us']:.1f} |\n")
+        w(f"| {r['problem']} | {r['tasks']} | {r['bare_step_us']:.1f} |\n")
+    if e2e:
+        w("\n## `coupled-ik solve` end to end (subprocess, I/O included)\n\n")
+        w(
+            f"`{meta.get('e2e_command')}`: a simulated glove recording "
+            "(`coupled-ik simulate --motion free --noise-deg 0.5`, 100 Hz, the first N frames; "
+            "fewer digits: only those digits' glove columns), solved by the command in a "
+            "subprocess and timed from outside. `fps_end_to_end` = frames / wall time of "
+            "the whole command (interpreter start, imports, models, CSV read, solve, atomic "
+            "CSV write); `solve_s` is the solve alone as the command reports it. `x_floor`, "
+            "`x_kdl`: time per frame end to end relative to the streaming p50 latency of "
+            "`analytic_batch` and `kdl_nr_jl` above (in-process and in-worker figures, "
+            "without their I/O). With `--jobs 2` each half of the recording cold-starts on "
+            "its first frame. `load_before`: load average (1, 5, 15 min) before the run.\n\n"
+        )
+        w(_table(e2e, E2E_COLUMNS))
     notes = meta.get("kdl_notes") or {}
     if notes:
         w("\n## KDL return codes (0 = success, -5 = E_MAX_ITERATIONS_EXCEEDED, ...)\n\n")
@@ -461,6 +732,9 @@ def run(argv: list[str] | None = None) -> dict:
     parser.add_argument("--no-kdl", action="store_true", help="leave out real KDL")
     parser.add_argument("--no-pink", action="store_true", help="leave out pink")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--no-end-to-end", action="store_true", help="leave out `coupled-ik solve` runs"
+    )
     args = parser.parse_args(argv)
     size_name = "quick" if args.quick else "full"
     size = dict(SIZES[size_name])
@@ -481,6 +755,11 @@ def run(argv: list[str] | None = None) -> dict:
     frames = frames_table(hand, vs, size, args.seed)
     prof = profile_coupled(hand, size, args.seed)
     what_if, steps = coupled_what_if(hand, size, args.seed)
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="coupled_ik_speed_") as tmp:
+        e2e = [] if args.no_end_to_end else end_to_end(size, args.seed, Path(tmp))
+    add_ratios(e2e, main)
     elapsed = time.perf_counter() - t0
     meta = {
         "command": "python -m benchmarks.speed" + (" " + " ".join(argv) if argv else ""),
@@ -493,6 +772,7 @@ def run(argv: list[str] | None = None) -> dict:
         "load_after": load_average(),
         "elapsed_s": elapsed,
         "peers": {"kdl": with_kdl, "pink": with_pink},
+        "e2e_command": "coupled-ik solve REC -o OUT --no-progress -j N",
         "kdl_notes": {
             f"{name} on {sc}": {
                 k: v for k, v in res.notes.items() if k in ("return_codes", "failed", "crashed")
@@ -509,9 +789,11 @@ def run(argv: list[str] | None = None) -> dict:
         "coupled_profile_s_per_frame": prof,
         "coupled_what_if_tolerance": json.loads(what_if.to_json())["rows"],
         "coupled_what_if_bare_step": steps,
+        "end_to_end": e2e,
+        "targets": [{"target": t, "measured": m, "status": ok} for t, m, ok in targets(main, e2e)],
     }
     (out_dir / f"{stem}.json").write_text(json.dumps(data, indent=2) + "\n")
-    write_report(out_dir / f"{stem}.md", meta, main, digits, frames, prof, what_if, steps)
+    write_report(out_dir / f"{stem}.md", meta, main, digits, frames, prof, what_if, steps, e2e)
     return data
 
 

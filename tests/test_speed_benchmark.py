@@ -56,7 +56,23 @@ def test_quick_run_profiles_the_coupled_solver(quick_run):
     assert sum(prof[k] for k in measured) < prof["total"]  # the rest is what Python adds
     assert prof["qp_steps (PlaCo ik.solve)"] < prof["total"]
     assert prof["iterations_per_frame"] >= 1
-    assert [r["tasks"] for r in data["coupled_what_if_bare_step"]] == [6, 11, 16, 21, 25]
+    steps = {r["problem"]: r for r in data["coupled_what_if_bare_step"]}
+    assert [steps[d]["tasks"] for d in ("index", "thumb")] == [6, 5]
+    assert steps["whole hand, one QP (20 joints)"]["tasks"] == 25
+    assert prof["digit_steps_per_frame"] >= prof["iterations_per_frame"]
+    assert prof["batch path (solve_trajectory), total"] > 0
+
+
+def test_quick_run_times_the_command_end_to_end(quick_run):
+    out, data = quick_run
+    rows = data["end_to_end"]
+    assert {(r["digits"], r["jobs"]) for r in rows} >= {(5, 1), (5, 2), (1, 1)}
+    for r in rows:
+        assert r["wall_s"] > r["solve_s"] > 0 and r["fps_end_to_end"] > 0
+        assert r["converged_pct"] > 50
+    assert len(data["targets"]) >= 3
+    md = (out / "speed_quick.md").read_text()
+    assert "`coupled-ik solve` end to end" in md and "## Targets" in md
 
 
 def test_example_compare_runs(capsys):

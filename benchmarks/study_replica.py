@@ -80,8 +80,9 @@ errors (15 deg mean on single joints) need large systematic errors: with sensor,
 translation errors at plausible sizes, the pitch slips of the base and of the mount (10 deg
 each) are what brings the DLS to the paper's MCP, PIP and DIP errors. They sit at the large
 end of plausible; they are what the paper's numbers imply for this glove model. The vendor's
-error is structural (its two-pose linear map cancels linear sensor errors and barely feels
-slip): no error model moves it much, see the results file.
+error is mostly structural (its two-pose linear map cancels linear sensor calibration errors
+and the alignment does not enter it); of the error sources only the base's pitch slip, which
+moves the bend reading, changes it much. See the results file.
 """
 
 from __future__ import annotations
@@ -881,6 +882,26 @@ def target_checks(summary: dict) -> list[str]:
     return out
 
 
+def condition_phi_table(data: dict) -> str:
+    """Per condition and method: mean Phi_bent and mean Phi of the two straight joints (deg),
+    over participants (each one's mean over its repetitions first)."""
+    methods = list(data["phis"])
+    kinds, targets = data["kinds"], data["targets"]
+    head = "| condition | " + " | ".join(methods) + " |"
+    lines = [head, "|---" * (len(methods) + 1) + "|"]
+    for kind, target in CONDITIONS:
+        ki = KINDS.index(kind)
+        sel = (kinds == ki) & (targets == target)
+        cells = []
+        for m in methods:
+            ph = data["phis"][m]
+            per_p = np.array([np.nanmean(ph[i][sel[i]], axis=0) for i in range(len(ph))])
+            straight = [1 + j for j in range(3) if j != ki]
+            cells.append(f"{np.nanmean(per_p[:, 0]):.1f} / {np.nanmean(per_p[:, straight]):.1f}")
+        lines.append(f"| {JOINT_LABELS[ki]} {target:.0f} deg | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def write_report(path: Path, meta: dict, data: dict, figs: Sequence[Path]) -> None:
     methods = list(data["estimates"])
     summary = data["summary"]
@@ -923,6 +944,10 @@ def write_report(path: Path, meta: dict, data: dict, figs: Sequence[Path]) -> No
     w.append("\n### The issue's targets\n\n")
     for line in target_checks(summary):
         w.append(f"- {line}\n")
+    w.append(
+        "\n### Per condition: Phi of the bent joint / mean Phi of the two straight joints (deg)\n\n"
+    )
+    w.append(condition_phi_table(data))
     w.append("\n## Validation of the simulation against the paper\n\n")
     w.append(
         "The error model was tuned with the baselines only (dls standing for the paper's "
@@ -930,8 +955,7 @@ def write_report(path: Path, meta: dict, data: dict, figs: Sequence[Path]) -> No
         "solver; then every method ran on exactly the same simulated data.\n\n"
     )
     w.append(validation_table(summary))
-    if meta.get("validation_notes"):
-        w.append("\n" + meta["validation_notes"] + "\n")
+    w.append("\n" + validation_notes(summary) + "\n")
     w.append("\n## Error model\n\n| magnitude | value | what |\n|---|---|---|\n")
     for k, v in meta["error_model"].items():
         w.append(f"| `{k}` | {v} | {ERROR_MODEL_NOTES.get(k, '')} |\n")
@@ -1078,7 +1102,6 @@ def run(argv: list[str] | None = None) -> dict:
         "git_dirty": _git_dirty(),
         "paper": PAPER,
         "tuning": TUNING_RECORD,
-        "validation_notes": VALIDATION_NOTES,
         "notes": NOTES,
     }
     data["meta"] = meta
@@ -1140,14 +1163,45 @@ paper: 15.45 / 12.12 / 13.37 / 15.34).
    11.5; pitch 10, mount 8: 17.6 / 11.1 / 12.3 / 11.4; pitch 9, mount 10, slip 1.5 mm: 17.2 /
    10.1 / 12.0 / 11.8; **pitch 10, mount 10: 18.2 / 11.2 / 13.4 / 12.7, chosen** (every mean
    within 3 deg of the paper's).
-4. The vendor through all of these: 10.5-12.2 / 11.6-12.9 / 24.0-25.4 / 24.8-25.9 (the paper's
-   Dexmo: 20.04 / 10.68 / 18.02 / 13.82). Its calibration fist tighter (90 / 120 / 85 deg):
-   14.9 / 22.5 / 36.3 / 31.9; other fist angles assigned in the digital model instead of its
-   limits: 12.8-14.1 / 11.6-13.3 / 21.0-23.5 / 18.4-22.6. None gives the paper's pattern; the
-   library's vendor (:func:`default_fist`) and a natural fist were kept.
+4. The vendor through all of these, before the base pitch slip was added: 10.5-12.2 /
+   11.6-12.9 / 24.0-25.4 / 24.8-25.9 (the paper's Dexmo: 20.04 / 10.68 / 18.02 / 13.82). Its
+   calibration fist tighter (90 / 120 / 85 deg): 14.9 / 22.5 / 36.3 / 31.9; other fist angles
+   assigned in the digital model instead of its limits: 12.8-14.1 / 11.6-13.3 / 21.0-23.5 /
+   18.4-22.6. None gives the paper's pattern; the library's vendor (:func:`default_fist`) and
+   a natural fist were kept. The base pitch slip moves the bend reading and so the vendor too:
+   its numbers with the chosen model are those of the validation table.
+5. The full run (6 repetitions, 15 hold frames, other random draws than the tuning runs) was
+   made once with the chosen model, all methods together; nothing was changed after it.
 """
 
 VALIDATION_NOTES = """\
+The vendor baseline cannot be tuned like the KDL-style one: its two-pose linear map cancels
+linear sensor calibration errors and the alignment does not enter it, so its error is mostly
+structural, set by how the glove's bend reading moves with each joint and by the fist the vendor
+assigns (the digital model's limits, DIP/PIP = 90/125). Ours over-bends PIP and DIP whenever
+the MCP bends (the bend reading is most sensitive to the MCP) and under-bends an isolated DIP;
+the pitch slip of the glove base moves the bend reading and adds to that. The paper's Dexmo
+software, with its own glove geometry and digital hand, erred less on single joints. So
+"better than the vendor" is measured against this library's vendor model.
+"""
+
+
+def validation_notes(summary: dict) -> str:
+    """How far the baselines land from the paper's means (this run), then the static notes."""
+    lines = []
+    for name, paper in ((BASELINE_KDL_STYLE, "kinematic"), (BASELINE_VENDOR, "dexmo")):
+        if name not in summary["methods"]:
+            continue
+        d = np.array(summary["methods"][name]["mean"]) - np.array(PAPER[paper]["mean"])
+        cells = ", ".join(f"{m} {x:+.1f}" for m, x in zip(METRICS, d))
+        lines.append(
+            f"- `{name}` minus the paper's {paper} means: {cells} deg "
+            f"(largest {np.max(np.abs(d)):.1f} deg)."
+        )
+    return "\n".join(lines) + "\n\n" + VALIDATION_NOTES
+
+
+NOTES = """\
 The KDL-style baseline is tuned to the paper (above). The vendor baseline is not tunable
 through the error model: its two-pose linear map cancels linear sensor calibration errors and
 the alignment does not enter it, so its error is structural, set by how the glove's bend

@@ -162,6 +162,29 @@ def test_record_reports_a_silent_board_and_keeps_its_data_when_giving_up(emulato
     assert_ramp(rec)
 
 
+def test_recording_times_map_the_board_clock_through_the_smallest_delays():
+    from coupled_ik.commands.record import map_device_clock
+
+    rng = np.random.default_rng(3)
+    n = 5000
+    device = np.arange(n) * 1e-3  # a board at 1 kHz, its clock 50 ppm fast
+    host = 100.0 + device / (1 + 50e-6)  # when each frame was really measured
+    delay = 0.2e-3 + rng.exponential(1e-3, n)  # USB and scheduling: never less than 0.2 ms
+    delay[rng.integers(0, n, 50)] += 0.02  # and a few long stalls
+    received = host + delay
+    # the board restarts: its clock starts again at 0, 1 s later
+    device = np.concatenate([device, device[:1000]])
+    host = np.concatenate([host, host[-1] + 1.0 + device[:1000] / (1 + 50e-6)])
+    received = np.concatenate([received, host[n:] + 0.2e-3 + rng.exponential(1e-3, 1000)])
+    t = map_device_clock(device, received)
+    assert np.all(t <= received + 1e-12)  # never after the arrival
+    err = t - host
+    assert np.all(np.abs(err - 0.2e-3) < 0.05e-3)  # the true time, plus the least delay
+    assert np.all(np.diff(t[:n]) > 0) and np.all(np.diff(t[n:]) > 0)
+    # intervals are the board's, corrected for its drift
+    np.testing.assert_allclose(np.diff(t[:n]), 1e-3 / (1 + 50e-6), rtol=2e-6)
+
+
 # ---------------------------------------------------------------------------------------------
 # stream
 

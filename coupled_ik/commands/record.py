@@ -2,8 +2,10 @@
 
 The file is a recording as ``coupled-ik solve`` reads it (``coupled_ik.recordings``):
 
-- ``time``: when each sample was measured [s], on the host's monotonic clock (the board's
-  clock mapped onto it by the driver), relative to the first sample;
+- ``time``: when each sample was measured [s], relative to the first sample: the board's
+  own timestamps, mapped onto the host's monotonic clock after the recording by
+  :func:`map_device_clock` (a line through the smallest transport delays, so intervals are
+  the board's and the delays of USB and scheduling are taken out);
 - ``raw_<glove joint>``: the board's counts, as received;
 - ``<glove joint>``: angles [rad]: the raw channels converted by ``--sensors``, and the
   vendor's joints from ``--udp-vendor``;
@@ -45,28 +47,85 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     live.add_source_arguments(p)
 
 
+MAX_DRIFT = 1e-3
+"""Largest clock rate difference board - host accepted by :func:`map_device_clock` (a
+crystal: tens of ppm); a steeper fit (a short or odd segment) falls back to a constant."""
+
+
+def _lower_line(x, y) -> tuple[float, float]:
+    """``(a, b)``: the line ``a + b x`` under every point, closest to them on average.
+
+    The sum of ``y_i - (a + b x_i)`` is smallest for the line under all points that is
+    highest at the mean of x: the edge of their lower convex hull above that mean.
+    """
+    hull: list[tuple[float, float]] = []
+    for p in zip(x.tolist(), y.tolist()):
+        while len(hull) >= 2:
+            (x1, y1), (x2, y2) = hull[-2], hull[-1]
+            if (x2 - x1) * (p[1] - y1) - (y2 - y1) * (p[0] - x1) <= 0:
+                hull.pop()
+            else:
+                break
+        hull.append(p)
+    xm = float(x.mean())
+    for (x1, y1), (x2, y2) in zip(hull, hull[1:]):
+        if x1 <= xm <= x2 and x2 > x1:
+            b = (y2 - y1) / (x2 - x1)
+            return y1 - b * x1, b
+    return float(y.min()), 0.0
+
+
+def map_device_clock(device_time, received):
+    """Host times [s] of samples from their device timestamps and arrival times.
+
+    The delay ``received - device_time`` is transport and waiting: at least its smallest
+    value, more when USB or the scheduler held the frame. Per segment of increasing device
+    time (a device restart starts a new one), the mapping is the device time plus the line
+    under every delay that is closest to them (drift included, up to :data:`MAX_DRIFT`):
+    intervals are the device's, and no sample is placed after its arrival.
+    """
+    import numpy as np
+
+    dev = np.asarray(device_time, dtype=float)
+    rec = np.asarray(received, dtype=float)
+    out = np.empty_like(dev)
+    starts = [0, *(np.flatnonzero(np.diff(dev) <= 0) + 1).tolist(), len(dev)]
+    for i, j in zip(starts, starts[1:]):
+        x = dev[i:j] - dev[i]
+        y = rec[i:j] - dev[i:j]
+        y0 = float(y.min())
+        a, b = _lower_line(x, y - y0)
+        if abs(b) > MAX_DRIFT:
+            a, b = 0.0, 0.0
+        out[i:j] = dev[i:j] + y0 + a + b * x
+    return out
+
+
 class RecordingTable:
     """Columns grown sample by sample; a channel that appears late is NaN before.
 
-    ``time`` is kept strictly increasing, as recordings require: a sample whose mapped
-    time does not advance past the previous one (the driver's clock mapping improved its
-    estimate by more than a frame period) is placed 1 us after it, and counted.
+    ``time`` comes from :func:`map_device_clock` when every sample has a device timestamp,
+    else from the samples' own host times. It is kept strictly increasing, as recordings
+    require: a sample that would not come after the previous one (across a device restart)
+    is placed 1 us after it, and counted.
     """
 
     MIN_STEP = 1e-6  # s
 
     def __init__(self):
-        self.time = array("d")
+        self.sample_time = array("d")
+        self.device_time = array("d")
+        self.received = array("d")
         self.valid = array("b")
         self.raw: dict[str, array] = {}
         self.angles: dict[str, array] = {}
-        self.t0: float | None = None
+        self.device_clock = True
         self.time_adjusted = 0
         self.invalid = 0
         self.invalid_reasons: dict[str, int] = {}
 
     def __len__(self) -> int:
-        return len(self.time)
+        return len(self.sample_time)
 
     def _put(self, columns: dict[str, array], values: dict[str, float], n: int) -> None:
         for name, v in values.items():
@@ -78,22 +137,36 @@ class RecordingTable:
             if len(col) == n:
                 col.append(math.nan)
 
-    def add(self, sample_time: float, converted: live.Converted) -> None:
-        n = len(self.time)
-        if self.t0 is None:
-            self.t0 = sample_time
-        t = sample_time - self.t0
-        if n and t < self.time[-1] + self.MIN_STEP:
-            t = self.time[-1] + self.MIN_STEP
-            self.time_adjusted += 1
+    def add(self, sample, converted: live.Converted) -> None:
+        n = len(self.sample_time)
         self._put(self.raw, converted.raw, n)
         self._put(self.angles, converted.angles, n)
-        self.time.append(t)
+        self.sample_time.append(sample.time)
+        if sample.device_time is None or sample.received_time is None:
+            self.device_clock = False
+        else:
+            self.device_time.append(sample.device_time)
+            self.received.append(sample.received_time)
         self.valid.append(1 if converted.ok else 0)
         if not converted.ok:
             self.invalid += 1
             reason = converted.reason or "invalid"
             self.invalid_reasons[reason] = self.invalid_reasons.get(reason, 0) + 1
+
+    def times(self):
+        """The ``time`` column [s]: from 0, strictly increasing (see the class docstring)."""
+        import numpy as np
+
+        if self.device_clock and len(self.device_time) == len(self):
+            t = map_device_clock(self.device_time, self.received)
+        else:
+            t = np.array(self.sample_time, dtype=float)
+        t -= t[0]
+        # t[i] = max(t[i], t[i-1] + MIN_STEP), vectorized: a running maximum of t - i*step
+        k = np.arange(len(t)) * self.MIN_STEP
+        fixed = np.maximum.accumulate(t - k) + k
+        self.time_adjusted = int(np.count_nonzero(fixed != t))
+        return fixed
 
     def columns(self) -> dict:
         """``time``, raw columns, angle columns (glove joint order), ``valid``."""
@@ -102,7 +175,7 @@ class RecordingTable:
         from coupled_ik.models.naming import GLOVE_JOINT_NAMES
         from coupled_ik.recordings import TIME_COLUMN, VALID_COLUMN, raw_column
 
-        cols: dict[str, np.ndarray] = {TIME_COLUMN: np.frombuffer(self.time, dtype=float)}
+        cols: dict[str, np.ndarray] = {TIME_COLUMN: self.times()}
         for joint in GLOVE_JOINT_NAMES:
             if joint in self.raw:
                 cols[raw_column(joint)] = np.frombuffer(self.raw[joint], dtype=float)
@@ -144,7 +217,7 @@ def run(args: argparse.Namespace) -> int:
                 wait = live.read_timeout(READ_TIMEOUT, t_end, now)
                 sample = source.read(wait)
                 if sample is not None:
-                    table.add(sample.time, converter.convert(sample))
+                    table.add(sample, converter.convert(sample))
                     meter.add()
                 elif source.at_end:
                     break
@@ -168,9 +241,10 @@ def run(args: argparse.Namespace) -> int:
         )
     from coupled_ik.recordings import write_table
 
-    write_table(output, table.columns())
+    columns = table.columns()
+    write_table(output, columns)
     print(f"{args.port} -> {output}")
-    span = float(table.time[-1]) if len(table) > 1 else 0.0
+    span = float(columns["time"][-1]) if len(table) > 1 else 0.0
     rate = (len(table) - 1) / span if span > 0 else math.nan
     print(
         f"  {len(table)} samples in {elapsed:.2f} s ({rate:.1f} Hz by the timestamps), "

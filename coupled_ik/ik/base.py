@@ -106,7 +106,8 @@ def tip_errors(reached: np.ndarray, wanted: np.ndarray) -> tuple[np.ndarray, np.
     Returns:
         Two arrays of shape ``reached.shape[:-2]``.
     """
-    pos = np.linalg.norm(reached[..., :3, 3] - wanted[..., :3, 3], axis=-1)
+    d = reached[..., :3, 3] - wanted[..., :3, 3]
+    pos = np.sqrt(np.einsum("...i,...i->...", d, d))
     cos = (np.einsum("...ij,...ij->...", reached[..., :3, :3], wanted[..., :3, :3]) - 1.0) / 2.0
     return pos, np.arccos(np.clip(cos, -1.0, 1.0))
 
@@ -231,11 +232,12 @@ class Solver(abc.ABC):
         for d, T in targets.items():
             if d not in self._digit_index:
                 naming.check_digits([d], "digit in targets")
-            T = np.asarray(T, dtype=float)
+            if type(T) is not np.ndarray or T.dtype != np.float64:
+                T = np.asarray(T, dtype=float)
             if T.shape != (4, 4):
                 raise CoupledIKError(f"target for {d!r} must be a 4x4 transform")
             out[d] = T
-        if out and not np.isfinite(np.stack(list(out.values()))).all():
+        if out and not np.isfinite(np.array(list(out.values()))).all():
             bad = [d for d, T in out.items() if not np.isfinite(T).all()]
             raise CoupledIKError(f"targets for {', '.join(bad)} are not finite")
         return out

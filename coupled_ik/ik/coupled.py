@@ -227,6 +227,8 @@ class CoupledSolver(Solver):
         self._prior_at_zero = True
         self._active: tuple[frozenset[str], bool, bool] | None = None
         self._seed = seed_configuration(hand)
+        self._near_lower = hand.lower + 1e-6  # at_limits: within 1e-6 rad of a limit
+        self._near_upper = hand.upper - 1e-6
         self._analytic = AnalyticFingerSolver(hand) if hand.profile is not None else None
         # Digits whose middle joint may go negative (the thumb's MCP, -4.4 deg on the default
         # hand): a warm start through the straight digit can cross onto the mirrored branch.
@@ -311,16 +313,13 @@ class CoupledSolver(Solver):
         reached = np.array([get(self._tip_frames[d]) for d in digits])
         if self._T_palm_world is not None:
             reached = self._T_palm_world @ reached
-        wanted = np.array([targets[d] for d in digits])
         if not digits:
             pos_err = rot_err = np.zeros(0)
         else:
-            pos_err = np.linalg.norm(reached[:, :3, 3] - wanted[:, :3, 3], axis=1)
-            cos = (np.einsum("nij,nij->n", reached[:, :3, :3], wanted[:, :3, :3]) - 1.0) / 2.0
-            rot_err = np.arccos(np.clip(cos, -1.0, 1.0))
-        hand = self.hand
-        mask = (qvec <= hand.lower + 1e-6) | (qvec >= hand.upper - 1e-6)
-        lim = tuple(hand.joint_names[i] for i in np.flatnonzero(mask))
+            pos_err, rot_err = tip_errors(reached, np.array([targets[d] for d in digits]))
+        mask = (qvec <= self._near_lower) | (qvec >= self._near_upper)
+        names = self.hand.joint_names
+        lim = tuple(names[i] for i in np.flatnonzero(mask)) if mask.any() else ()
         return (dict(zip(digits, pos_err.tolist())), dict(zip(digits, rot_err.tolist())), lim)
 
     def _cost_from_robot(self, targets, q_prior: np.ndarray | None) -> float:

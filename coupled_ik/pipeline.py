@@ -20,7 +20,7 @@ from coupled_ik.errors import CoupledIKError, RecordingError
 from coupled_ik.ik.base import Solution, Solver, Trajectory, WarmStart
 from coupled_ik.models import naming
 from coupled_ik.models.hand import HandModel
-from coupled_ik.models.naming import DIGITS
+from coupled_ik.models.naming import DIGITS, LONG_FINGERS
 from coupled_ik.recordings import (
     RAW_PREFIX,
     TIME_COLUMN,
@@ -60,6 +60,12 @@ TRACKING_DEFAULTS = {
 """Settings of the alignment tracker made by ``alignment_tracker=True``: a memory of 200
 frames (2 s at 100 Hz), steps of at most 0.1 mm and 0.05 deg per frame, digits whose IK
 residual exceeds 5 mm left out. Measured on simulated slip in ``docs/drift.md``."""
+
+TRACKING_DIGITS: tuple[str, ...] = LONG_FINGERS
+"""Digits whose pairs the alignment tracker learns from (:attr:`Pipeline.tracking_digits`):
+the long fingers. The thumb's IK is the least determined of the five digits, so its residual
+says more about the thumb model than about slip; measured in docs/drift.md, leaving it out
+halves the tracked alignment's error or better and cuts the thumb's joint error by a third."""
 
 DRIFT_TRANSLATION_COLUMN = "alignment_drift_translation"
 """Solved output with alignment tracking: distance (m) of the tracked alignment from the
@@ -182,8 +188,9 @@ class Pipeline:
             initial alignment), True for one with :data:`TRACKING_DEFAULTS` started from
             ``T_palm_glove``, or None (the alignment stays fixed). After each solved frame the
             tracker takes the pairs (fingertip frames of the IK solution, glove fingertip
-            frames) of the digits whose IK residual is small, and the next frame's targets use
-            its current estimate. See ``docs/drift.md`` for what it can and cannot see.
+            frames) of the :attr:`tracking_digits` (default the long fingers) whose IK
+            residual is small, and the next frame's targets use its current estimate. See
+            ``docs/drift.md`` for what it can and cannot see.
     """
 
     def __init__(
@@ -210,6 +217,8 @@ class Pipeline:
         self.T_palm_glove = T
         self.sensors = sensors
         self.alignment_tracker = self._make_tracker(alignment_tracker)
+        self.tracking_digits: tuple[str, ...] = TRACKING_DIGITS
+        """Digits the alignment tracker learns from (all digits are still solved)."""
 
     def _make_tracker(self, tracker):
         if tracker is None or tracker is False:
@@ -542,9 +551,10 @@ class FrameStream:
         X = tracker.T_palm_glove
         sol = p.solver.solve({d: X @ T_glove[d] for d in digits}, self.warm.guess())
         tips = p.hand.fingertip_frames(sol.q_array)
+        learn = [d for d in digits if d in p.tracking_digits]
         if tracker.update(
-            {d: tips[d] for d in digits},
-            {d: T_glove[d] for d in digits},
+            {d: tips[d] for d in learn},
+            {d: T_glove[d] for d in learn},
             residual_m=sol.tip_position_error,
         ):
             self.tracked += 1

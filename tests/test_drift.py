@@ -90,18 +90,19 @@ def test_tracking_follows_a_slipping_glove(right_hand, slipping, slipping_solved
     (fixed, _), (tracked, summary) = slipping_solved[False], slipping_solved[True]
     e_fixed = drift.joint_rmse_deg(fixed, right_hand)
     e_tracked = drift.joint_rmse_deg(tracked, right_hand)
-    # measured (seed 0): DIP 4.8 -> 1.1 deg, PIP 6.5 -> 1.9, all 20 joints 7.4 -> 4.2
+    # measured (seed 0): DIP 4.8 -> 1.1 deg, PIP 6.5 -> 1.7, all 20 joints 7.4 -> 2.7
     assert e_fixed["DIP"] > 2.5 and e_fixed["PIP"] > 4.0  # the slip hurts when not followed
     assert e_tracked["DIP"] < 0.6 * e_fixed["DIP"]
     assert e_tracked["PIP"] < 0.6 * e_fixed["PIP"]
     assert e_tracked["fingers"] < 0.6 * e_fixed["fingers"]
-    assert e_tracked["all"] < 0.8 * e_fixed["all"]
-    # the alignment followed the slip (10 mm, 3.2 deg) to within a few mm and about 1 deg
+    assert e_tracked["all"] < 0.6 * e_fixed["all"]
+    assert e_tracked["thumb"] < e_fixed["thumb"]
+    # the alignment followed the slip (10 mm, 3.2 deg): measured 0.4 mm and 0.5 deg off
     X_end = slipping.T_true[-1]
     assert drift.transform_error(slipping.T_initial, X_end)[0] > 9.5
     err_mm, err_deg = drift.transform_error(summary.alignment, X_end)
-    assert err_mm < 2.5 and err_deg < 1.5
-    assert summary.alignment_drift_translation > 0.007
+    assert err_mm < 1.5 and err_deg < 1.0
+    assert summary.alignment_drift_translation > 0.008
     assert summary.alignment_updates > 0.9 * summary.valid
     assert "alignment tracking: drift" in summary.format()
     # bounded, slow updates: the drift column never moves more than one step per frame
@@ -121,11 +122,10 @@ def test_tracking_without_slip_costs_little(right_hand, glove, solver):
     )
     e_fixed = drift.joint_rmse_deg(fixed, right_hand)
     e_tracked = drift.joint_rmse_deg(tracked, right_hand)
-    # measured (seed 0): long fingers 0.87 -> 0.98 deg, DIP 0.84 -> 0.88; the thumb varies
-    # either way (its IK is the least determined)
+    # measured (seed 0): long fingers 0.87 -> 1.06 deg, DIP 0.84 -> 0.96, all 1.93 -> 1.98
     for key in ("fingers", "DIP", "PIP", "MCP"):
-        assert e_tracked[key] < e_fixed[key] + 0.6, key
-    assert e_tracked["all"] < e_fixed["all"] + 1.0
+        assert e_tracked[key] < e_fixed[key] + 0.4, key
+    assert e_tracked["all"] < e_fixed["all"] + 0.5
     err_mm, err_deg = drift.transform_error(summary.alignment, still.T_initial)
     assert err_mm < 2.0 and err_deg < 1.5  # it wanders, but not far
 

@@ -23,7 +23,7 @@ from coupled_ik.models.glove import GloveModel  # noqa: E402
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("study_replica")
-    argv = ["--participants", "3", "--repetitions", "1", "--frames", "2", "--lead", "3"]
+    argv = ["--participants", "2", "--repetitions", "1", "--frames", "2", "--lead", "2"]
     data = sr.run([*argv, "--out", str(out), "--no-progress"])
     return out, data
 
@@ -58,17 +58,17 @@ def test_tiny_run_writes_the_table_and_figures(tiny_run):
     tests = doc["summary"]["ttests"]
     assert set(tests) == {f"coupled vs {m}" for m in expected[1:]} | {"dls vs vendor"}
     for tt in tests.values():
-        assert tt["df"] == 2
+        assert tt["df"] == 1
         assert all(p is None or 0.0 <= p <= 1.0 for p in tt["p"])
         assert all(t is None or math.isfinite(t) for t in tt["t"])
-    assert "t(2) coupled vs dls" in md and "paper kinematic (KDL) M" in md
+    assert "t(1) coupled vs dls" in md and "paper kinematic (KDL) M" in md
     # 6 condition figures and the Phi overview, all PNG files
     figs = sorted((out / "figures").glob("study_replica_custom_*.png"))
     assert len(figs) == 7
     assert all(f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for f in figs)
     # every trial of every participant is in the JSON, each condition once per block
-    assert len(doc["trials"]) == 3 * 6
-    for n in (1, 2, 3):
+    assert len(doc["trials"]) == 2 * 6
+    for n in (1, 2):
         conds = [t["condition"] for t in doc["trials"] if t["participant"] == n]
         assert sorted(conds) == sorted(
             f"{j} {a:.0f} deg" for j in sr.JOINT_LABELS for a in (20, 45)

@@ -210,7 +210,7 @@ ERROR_MODEL_NOTES = {
     "mount_shift_sd_mm": "fingertip mount slip: shift on the pad (dorsal and along the finger)",
     "tremor_deg": "physiological tremor peak amplitude (8-12 Hz), every joint",
     "bent_joint_sd_deg": "bent joint held off the target (assisting object), per trial",
-    "straight_joint_sd_deg": "straight joints flexed by |N(0, sd)|, per trial",
+    "straight_joint_sd_deg": "straight joints flexed by abs(N(0, sd)), per trial",
     "fist_deg": "the participant's fist for the vendor calibration (MCP, PIP, DIP), mean",
     "fist_sd_deg": "... and its spread over participants",
 }
@@ -1171,7 +1171,8 @@ paper: 15.45 / 12.12 / 13.37 / 15.34).
    a natural fist were kept. The base pitch slip moves the bend reading and so the vendor too:
    its numbers with the chosen model are those of the validation table.
 5. The full run (6 repetitions, 15 hold frames, other random draws than the tuning runs) was
-   made once with the chosen model, all methods together; nothing was changed after it.
+   made with the chosen model, all methods together; after it only the report's text changed
+   (reruns reproduce every number exactly).
 """
 
 VALIDATION_NOTES = """\
@@ -1214,13 +1215,16 @@ and whose Phi_PIP and Phi_DIP are larger than the paper's, Phi_bent smaller.
 """
 
 NOTES = """\
-- Real KDL (`kdl_nr_jl`, `kdl_lma`) was not used for tuning. `ChainIkSolverPos_NR_JL` has no
-  damping and no step limit: from a straight finger, Newton steps overshoot and the clamping
-  to the limits can leave it on the far side (it folds the PIP even on error-free targets).
-  `ChainIkSolverPos_LMA` ignores joint limits (negative angles count as errors here).
+- Real KDL (`kdl_nr_jl`, `kdl_lma`) was not used for tuning. It runs as `KDLPeer` is
+  configured in `benchmarks/peers/`: a warm start whose solution leaves the joint limits or
+  misses the fingertip by more than 3 mm is solved again from the cold seed (MoveIt-style) and
+  the better kept; LMA's result is wrapped and clamped to the limits. Both fit the full 6-D
+  fingertip pose with no per-axis trust and no coupling; NR_JL never meets its 6-D eps on
+  these inconsistent targets (converged 0 %).
 - Frames: only the hold frames are scored; the lead-in frames are solved (and counted in the
   solver table) because the stream runs through them.
 - Every method sees exactly the same simulated trials (the same targets, the same readings).
+  Seeds are fixed: a rerun reproduces every number.
 """
 
 

@@ -383,7 +383,7 @@ def _at(t: float, seq: int) -> GloveSample:
     [
         (None, list(range(8)), 0),  # every sample, in order
         (0.0, [2, 5, 7], 5),  # only the newest of each burst
-        (0.02, [0, 4, 5, 6, 7], 3),  # in order; 1, 2, 3 were > 20 ms behind 5 when it came
+        (0.02, [0, 5, 6, 7], 4),  # in order, but 1..4 span > 20 ms when 5 comes: skip to 5
     ],
 )
 def test_stream_catch_up_policies(max_lag, solved, skipped):

@@ -86,7 +86,7 @@ class Backlog:
         source: the glove source.
         max_lag: None: every sample, in order; 0: only the newest (older ones skipped);
             S > 0: in order while the waiting samples span at most S seconds of
-            measurement time, else skip to the newest.
+            measurement time; beyond, skip them all to the newest.
     """
 
     def __init__(self, source, max_lag: float | None):
@@ -115,10 +115,11 @@ class Backlog:
         pending.extend(new)
         if not pending:
             return None
-        newest = pending[-1].time
-        while len(pending) > 1 and newest - pending[0].time > self.max_lag:
-            pending.popleft()
-            self.skipped += 1
+        if pending[-1].time - pending[0].time > self.max_lag:  # too far behind: catch up
+            self.skipped += len(pending) - 1
+            newest = pending.pop()
+            pending.clear()
+            return newest
         return pending.popleft()
 
     def drop(self) -> int:

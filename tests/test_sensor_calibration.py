@@ -22,6 +22,7 @@ from coupled_ik.calibration.sensors import (
     OutlierHoldWarning,
     PoorCoverageWarning,
     PoorFitWarning,
+    SaturatedHoldWarning,
     SensorCalibration,
     SensorCalibrationWarning,
     calibrate_sensors,
@@ -157,6 +158,19 @@ def test_a_wrong_hold_is_left_out_and_reported():
 
 
 # --- warnings -------------------------------------------------------------------------------
+
+
+def test_a_saturated_hold_is_left_out_and_warned():
+    # the 90 deg mold is beyond the sensor: its raw value pins at 4095 (12-bit ADC)
+    truth, inverse = linear_truth(a=-0.8, b=6.0e-4)
+    holds = simulate_holds(inverse, molds_deg=(0, 15, 30, 45, 60), outlier_fraction=0.0)
+    holds.append(Hold("index_bend_joint", math.radians(120), np.full(100, 4095.0), "hold 6"))
+    with pytest.warns(SaturatedHoldWarning, match=r"hold 6 at 120.0 deg"):
+        m = fit_sensor_calibration(holds).maps["index_bend_joint"]
+    assert m.n_holds == 5 and max_error_deg(m, truth) < TOL_DEG
+    # too few left: an error naming the cause
+    with pytest.warns(SaturatedHoldWarning), pytest.raises(CalibrationError, match="saturated"):
+        fit_sensor_calibration(holds[:2] + holds[-1:])
 
 
 def test_non_monotonic_map_warns():

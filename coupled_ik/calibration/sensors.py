@@ -70,6 +70,7 @@ __all__ = [
     "OutlierHoldWarning",
     "PoorCoverageWarning",
     "PoorFitWarning",
+    "SaturatedHoldWarning",
     "SensorCalibration",
     "SensorCalibrationWarning",
     "calibrate_sensors",
@@ -120,6 +121,10 @@ class PoorCoverageWarning(SensorCalibrationWarning):
 
 class OutlierHoldWarning(SensorCalibrationWarning):
     """Some holds disagree with the others and were left out of the fit."""
+
+
+class SaturatedHoldWarning(SensorCalibrationWarning):
+    """A hold sat at the end of the ADC range: its angle is beyond what the sensor reads."""
 
 
 class PoorFitWarning(SensorCalibrationWarning):
@@ -267,6 +272,7 @@ def fit_joint_map(
     max_angle_gap_rad: float = math.radians(30.0),
     expected_range_rad: tuple[float, float] | None = None,
     range_margin: float = 0.05,
+    adc_range: tuple[float, float] | None = (0.0, 4095.0),
 ) -> JointMap:
     """Fit the raw -> angle map of one joint from its holds.
 
@@ -291,6 +297,10 @@ def fit_joint_map(
             reach its ends (within 5 deg).
         range_margin: margin of the accepted raw range, a fraction of the calibrated span
             (used for the monotonicity check).
+        adc_range: the ADC's smallest and largest count (the board's 12-bit ADC by
+            default; None: no check). A hold with most of its samples pinned at either end
+            is saturated, its mold angle beyond the sensor's range: it is left out with a
+            :class:`SaturatedHoldWarning`.
 
     Returns:
         The fitted map.
@@ -310,6 +320,7 @@ def fit_joint_map(
             "(hold the joint in more molds)"
         )
     labels, angles, medians, spreads, counts = [], [], [], [], []
+    saturated: list[str] = []
     for k, hold in enumerate(holds):
         label = hold.label or f"hold {k + 1}"
         if hold.joint != joint:
@@ -335,12 +346,28 @@ def fit_joint_map(
                 f"{joint}, {label}: {len(raw)} valid sample(s), need at least "
                 f"{min_samples_per_hold}"
             )
+        if adc_range is not None and np.mean(np.isin(raw, adc_range)) > 0.5:
+            saturated.append(f"{label} at {_deg(angle):.1f} deg")
+            continue
         p10, p50, p90 = np.percentile(raw, [10.0, 50.0, 90.0])
         labels.append(label)
         angles.append(angle)
         medians.append(float(p50))
         spreads.append(float(p90 - p10))
         counts.append(len(raw))
+    if saturated:
+        warnings.warn(
+            f"{joint}: left out {len(saturated)} hold(s) saturated at the ADC limits "
+            f"{adc_range[0]:g}/{adc_range[1]:g} counts (the mold angle is beyond the sensor's "
+            f"range): {', '.join(saturated)}",
+            SaturatedHoldWarning,
+            stacklevel=2,
+        )
+        if len(labels) < need:
+            raise CalibrationError(
+                f"{joint}: {len(labels)} hold(s) left after leaving out {len(saturated)} "
+                f"saturated one(s), need at least {need}: use molds within the sensor's range"
+            )
     y = np.array(angles)
     x = np.array(medians)
     spread = np.array(spreads)

@@ -243,10 +243,9 @@ def profile_coupled(hand, size, seed) -> dict:
     for _ in range(size["repeats"]):
         solver = CoupledSolver(hand)
         iks = {d: _Timed(ik, ("solve",)) for d, ik in solver._iks.items()}
-        solver._iks = iks
-        solver._ik_list = list(iks.values())
-        robot = _Timed(solver.robot, ("update_kinematics",))
-        solver.robot = robot
+        robots = {d: _Timed(r, ("update_kinematics",)) for d, r in solver._robots.items()}
+        solver._iks, solver._robots = iks, robots
+        solver._ik_list = [(iks[d], robots[d]) for d in iks]
         parts = {}
         for name in ("_check_targets", "_quality_from_robot", "_configure", "_set_q"):
             timed = _Timed(solver, (name,))
@@ -266,7 +265,7 @@ def profile_coupled(hand, size, seed) -> dict:
         rec = {
             "total": total / n,
             "qp_steps (PlaCo ik.solve)": qp / n,
-            "update_kinematics": robot._acc["update_kinematics"] / n,
+            "update_kinematics": sum(r._acc["update_kinematics"] for r in robots.values()) / n,
         }
         for name, t in parts.items():
             rec[name] = t._acc[name] / n
@@ -291,7 +290,7 @@ def profile_coupled(hand, size, seed) -> dict:
     reps = 2000 if size is SIZES["full"] else 200
     t0 = time.perf_counter()
     for _ in range(reps):
-        for ik in solver._ik_list:
+        for ik, _ in solver._ik_list:
             ik.solve(False)
     out["bare_ik_solve_us"] = (time.perf_counter() - t0) / reps * 1e6
     return out
@@ -312,8 +311,8 @@ def coupled_what_if(hand, size, seed) -> tuple[Comparison, list[dict]]:
     1. The step tolerance (default 1e-7 rad on the largest joint step) against iterations,
        latency and joint error, streaming clean and noisy targets.
     2. One bare PlaCo QP step (repeated in place) of CoupledSolver's per-digit problems
-       against one QP for the whole hand with the same tasks (what CoupledSolver solved up to
-       commit 11d5e3a): the digits share no joint, so the two take the same steps.
+       against one QP for the whole hand with the same tasks (what CoupledSolver solved before
+       commit 0779d2e): the digits share no joint, so the two take the same steps.
     """
     q = stream_postures(hand, size["digits_frames"], seed=seed)
     clean = Scenario.from_postures("stream", hand, q, mode="stream")
@@ -329,7 +328,7 @@ def coupled_what_if(hand, size, seed) -> tuple[Comparison, list[dict]]:
     reps = 2000 if size is SIZES["full"] else 200
     solver = CoupledSolver(hand)
     solver.solve(frame, q[10])
-    whole = _whole_hand_qp(solver, frame)
+    whole, _robot = _whole_hand_qp(solver, frame)  # the robot must outlive the solver
     problems = [(d, [solver._iks[d]]) for d in DIGIT_ORDER]
     problems.append(("all five digits, one QP each", [solver._iks[d] for d in DIGIT_ORDER]))
     problems.append(("whole hand, one QP (20 joints)", [whole]))
@@ -359,10 +358,17 @@ def _whole_hand_qp(solver: CoupledSolver, frame):
     from coupled_ik.models import naming
 
     hand = solver.hand
-    ik = placo.KinematicsSolver(solver.robot)
+    robot = placo.RobotWrapper("", placo.Flags.ignore_collisions, hand.urdf)
+    for name, lo, hi in zip(hand.joint_names, hand.lower, hand.upper):
+        robot.set_joint_limits(name, lo, hi)
+    q = robot.state.q
+    q[[robot.get_joint_offset(n) for n in hand.joint_names]] = solver._get_q()
+    robot.state.q = q
+    robot.update_kinematics()
+    ik = placo.KinematicsSolver(robot)
     ik.mask_fbase(True)
     ik.enable_joint_limits(True)
-    for name in solver.robot.joint_names():
+    for name in robot.joint_names():
         if name not in hand.joint_names:
             ik.mask_dof(name)
     for d in DIGIT_ORDER:
@@ -381,7 +387,7 @@ def _whole_hand_qp(solver: CoupledSolver, frame):
     prior = ik.add_joints_task()
     prior.set_joints(dict.fromkeys(hand.joint_names, 0.0))
     prior.configure("prior", "soft", solver.w_rest)
-    return ik
+    return ik, robot
 
 
 # -- coupled-ik solve, end to end ---------------------------------------------------------------
@@ -694,7 +700,8 @@ def write_report(
     )
     w(
         "\nWhat-if 2, one bare PlaCo QP step (repeated in place): CoupledSolver's per-digit "
-        "problems (4 joints each, the other joints masked) against one QP for the whole hand "
+        "problems (each digit on its own robot, the hand without the other digits) against "
+        "one QP for the whole hand "
         "with the same tasks. The digits share no joint, so both take the same steps; per "
         "digit, a digit that has converged stops stepping while another one goes on.\n\n"
     )

@@ -78,6 +78,61 @@ class Coupling:
         return 0.0 if math.isinf(self.sigma_deg) else 1.0 / (self.sigma_deg * _DEG) ** 2
 
 
+def digit_urdf(urdf: str, digit: str) -> str:
+    """The hand's URDF without the other digits (each digit's chain from its abduction joint
+    down is removed); the palm, the digit and anything above the palm are kept."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(urdf)
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    below: dict[str, list] = {}
+    for j in root.findall("joint"):
+        below.setdefault(j.find("parent").get("link"), []).append(j)
+    drop_joints, drop_links = set(), set()
+    for d in DIGITS:
+        if d == digit:
+            continue
+        stack = [joints[naming.hand_joint(d, "abduction")]]
+        while stack:
+            j = stack.pop()
+            child = j.find("child").get("link")
+            drop_joints.add(j.get("name"))
+            drop_links.add(child)
+            stack.extend(below.get(child, ()))
+    for el in list(root):
+        if (el.tag == "joint" and el.get("name") in drop_joints) or (
+            el.tag == "link" and el.get("name") in drop_links
+        ):
+            root.remove(el)
+    return ET.tostring(root, encoding="unicode")
+
+
+class _HandRobots:
+    """The per-digit PlaCo robots seen as one for reading frames: ``get_T_world_frame`` of a
+    digit's frames asks that digit's robot, other frames (the palm, above it) any robot."""
+
+    def __init__(self, robots: dict[str, placo.RobotWrapper]):
+        self.robots = robots
+        first = next(iter(robots.values()))
+        self._by_frame = {}
+        for d, robot in robots.items():
+            own = set(robot.frame_names()) - set(first.frame_names()) if d != DIGITS[0] else ()
+            for f in own:
+                self._by_frame[f] = robot
+        others = [set(r.frame_names()) for r in robots.values()]
+        common = set.intersection(*others)
+        for f in set(first.frame_names()) - common:
+            self._by_frame[f] = first
+        self._default = first
+
+    def get_T_world_frame(self, frame: str) -> np.ndarray:
+        return self._by_frame.get(frame, self._default).get_T_world_frame(frame)
+
+    def update_kinematics(self) -> None:
+        for robot in self.robots.values():
+            robot.update_kinematics()
+
+
 class CoupledSolver(Solver):
     """Fingertip-frame IK on a hand model with PlaCo: hard limits, soft PIP-DIP coupling.
 
@@ -150,40 +205,43 @@ class CoupledSolver(Solver):
     # -- problem construction --------------------------------------------------------------
     def _build(self) -> None:
         hand = self.hand
-        try:
-            self.robot = placo.RobotWrapper("", placo.Flags.ignore_collisions, hand.urdf)
-        except Exception as exc:
-            raise SolverError(f"PlaCo could not load the hand model: {exc}") from exc
-        robot = self.robot
-        # PlaCo treats a joint with both limits 0 as unlimited: set ours explicitly.
-        for name, lo, hi in zip(hand.joint_names, hand.lower, hand.upper):
-            robot.set_joint_limits(name, lo, hi)
-        self._q_offsets = np.array([robot.get_joint_offset(n) for n in hand.joint_names])
-        robot.update_kinematics()
-        self.T_world_palm = np.array(robot.get_T_world_frame(naming.PALM_FRAME))
-        identity = np.allclose(self.T_world_palm, np.eye(4), atol=1e-12)
-        self._T_palm_world = None if identity else np.linalg.inv(self.T_world_palm)
-        self._tip_frames = {d: naming.hand_tip_frame(d) for d in DIGITS}
-
         # The digits share no joint, so the problem is block diagonal: every task, the joint
-        # limits and the priors involve one digit's joints only. One PlaCo solver per digit
-        # (the other joints masked) on the shared robot takes the same Gauss-Newton steps as
-        # one solver for the whole hand, at a fraction of the cost of a step (a 4-joint QP
-        # instead of a 20-joint one), and a digit that has converged stops stepping.
+        # limits and the priors involve one digit's joints only. Each digit gets its own PlaCo
+        # robot (the hand's URDF without the other digits; joints above the palm kept and
+        # masked) and solver: the same Gauss-Newton steps as one solver for the whole hand,
+        # on a 4-joint problem whose kinematics are cheap to update, and a digit that has
+        # converged stops stepping while another goes on.
+        self._robots: dict[str, placo.RobotWrapper] = {}
         self._iks: dict[str, placo.KinematicsSolver] = {}
+        self._q_offsets: dict[str, np.ndarray] = {}
         for d in DIGITS:
             try:
+                robot = placo.RobotWrapper(
+                    "", placo.Flags.ignore_collisions, digit_urdf(hand.urdf, d)
+                )
                 ik = placo.KinematicsSolver(robot)
             except Exception as exc:
                 raise SolverError(f"PlaCo could not load the hand model: {exc}") from exc
+            own = hand.digit_joints(d)
+            # PlaCo treats a joint with both limits 0 as unlimited: set ours explicitly.
+            for name in own:
+                i = hand.joint_names.index(name)
+                robot.set_joint_limits(name, hand.lower[i], hand.upper[i])
             ik.mask_fbase(True)
             ik.enable_joint_limits(True)
-            own = set(hand.digit_joints(d))
             for name in robot.joint_names():
                 if name not in own:
-                    ik.mask_dof(name)  # other digits, arm joints and the like
+                    ik.mask_dof(name)  # arm joints and the like stay at zero
+            self._q_offsets[d] = np.array([robot.get_joint_offset(n) for n in own])
+            robot.update_kinematics()
+            self._robots[d] = robot
             self._iks[d] = ik
-        self._ik_list = [self._iks[d] for d in DIGITS]
+        self._ik_list = [(self._iks[d], self._robots[d]) for d in DIGITS]
+        self.robot = _HandRobots(self._robots)
+        self.T_world_palm = np.array(self._robots[DIGITS[0]].get_T_world_frame(naming.PALM_FRAME))
+        identity = np.allclose(self.T_world_palm, np.eye(4), atol=1e-12)
+        self._T_palm_world = None if identity else np.linalg.inv(self.T_world_palm)
+        self._tip_frames = {d: naming.hand_tip_frame(d) for d in DIGITS}
 
         self._pos_tasks: dict[str, placo.PositionTask] = {}
         self._ori_tasks: dict[str, list[placo.OrientationTask]] = {}
@@ -272,35 +330,41 @@ class CoupledSolver(Solver):
         self._prior_at_zero = False
 
     def _set_q(self, qvec: np.ndarray) -> None:
-        q = self.robot.state.q
-        q[self._q_offsets] = qvec
-        self.robot.state.q = q
-        self.robot.update_kinematics()
+        for d, robot in self._robots.items():
+            q = robot.state.q
+            q[self._q_offsets[d]] = qvec[self._digit_index[d]]
+            robot.state.q = q
+            robot.update_kinematics()
 
     def _get_q(self) -> np.ndarray:
-        return np.array(self.robot.state.q[self._q_offsets])
+        q = np.empty(len(self.hand.joint_names))
+        for d, robot in self._robots.items():
+            q[self._digit_index[d]] = robot.state.q[self._q_offsets[d]]
+        return q
 
     def _iterate(self, n: int, digits=DIGITS) -> tuple[int, bool]:
         """Up to ``n`` QP steps of each digit, until each digit's largest step is below the
         tolerance. Returns the steps of the slowest digit and whether all converged."""
-        active = self._ik_list if digits is DIGITS else [self._iks[d] for d in digits]
+        if digits is DIGITS:
+            active = self._ik_list
+        else:
+            active = [(self._iks[d], self._robots[d]) for d in digits]
         tol = self.tolerance
         tol2 = tol * tol
-        update = self.robot.update_kinematics
         for i in range(1, n + 1):
             remaining = []
-            for ik in active:
+            for step in active:
+                ik, robot = step
                 try:
                     dq = ik.solve(True)
                 except Exception as exc:  # placo.QPError and friends
                     raise SolverError(f"PlaCo QP step failed: {exc}") from exc
+                robot.update_kinematics()
                 # max|dq| >= tol, decided by the cheaper squared norm where it can be:
                 # max^2 <= |dq|^2 <= size * max^2.
                 s2 = dq @ dq
                 if s2 >= tol2 and (s2 >= tol2 * dq.size or abs(dq).max() >= tol):
-                    remaining.append(ik)
-            # A digit's step reads only its own chain's kinematics: one update per round.
-            update()
+                    remaining.append(step)
             if not remaining:
                 return i, True
             active = remaining
@@ -430,10 +494,9 @@ class CoupledSolver(Solver):
         done = np.zeros(n, dtype=bool)
         warm = WarmStart(self.hand, q0, predict)
         tasks = [(self._pos_tasks[d], self._ori_tasks[d]) for d in digits]
-        frames = [self._tip_frames[d] for d in digits]
-        get_frame = self.robot.get_T_world_frame
+        frames = [(self._robots[d].get_T_world_frame, self._tip_frames[d]) for d in digits]
         clip, lower, upper = np.clip, self.hand.lower, self.hand.upper
-        pending = 0
+        pending, last = 0, None
         for i in range(n):
             if not valid[i]:
                 warm.gap()
@@ -444,14 +507,16 @@ class CoupledSolver(Solver):
                     for t in orientation:
                         t.R_world_frame = R
                 guess = warm.guess()
-                if guess is not None:
+                # The warm start is usually the last solution, where the robots still are.
+                at_state = guess is last and guess is not None
+                if guess is not None and not at_state:
                     guess = clip(guess, lower, upper)
                 frame_targets = dict(zip(digits, wanted[i]))
-                out.iterations[i], done[i] = self._solve_q(frame_targets, guess, False)
-                q = self._get_q()
+                out.iterations[i], done[i] = self._solve_q(frame_targets, guess, False, at_state)
+                q = last = self._get_q()
                 warm.update(q)
                 out.q[i] = q
-                for k, f in enumerate(frames):
+                for k, (get_frame, f) in enumerate(frames):
                     reached[i, k] = get_frame(f)
             pending += 1
             if progress is not None and pending >= PROGRESS_EVERY:
@@ -470,11 +535,16 @@ class CoupledSolver(Solver):
         return out
 
     def _solve_q(
-        self, targets: dict[str, np.ndarray], qv: np.ndarray | None, set_targets: bool = True
+        self,
+        targets: dict[str, np.ndarray],
+        qv: np.ndarray | None,
+        set_targets: bool = True,
+        at_state: bool = False,
     ) -> tuple[int, bool]:
         """Solve checked targets from the warm start ``qv`` (clipped, or None for a cold start),
         leaving the robot at the solution. Returns the QP steps and the convergence flag.
-        ``set_targets=False``: the tasks already hold the targets."""
+        ``set_targets=False``: the tasks already hold the targets; ``at_state``: the robots
+        are at ``qv`` already."""
         digits = frozenset(targets)
         if set_targets:
             for d, T in targets.items():
@@ -503,7 +573,8 @@ class CoupledSolver(Solver):
             self._configure(digits, with_orientation=True, motion=False)
             n, done = self._iterate(2 * self.max_iterations)
         else:
-            self._set_q(qv)
+            if not at_state:
+                self._set_q(qv)
             motion = self.w_motion is not None
             self._set_prior(qv if motion else None)
             self._configure(digits, with_orientation=True, motion=motion)

@@ -237,6 +237,7 @@ class CoupledSolver(Solver):
             self._robots[d] = robot
             self._iks[d] = ik
         self._ik_list = [(self._iks[d], self._robots[d]) for d in DIGITS]
+        self._state_q: np.ndarray | None = None  # the robots' joints after the last solve
         self.robot = _HandRobots(self._robots)
         self.T_world_palm = np.array(self._robots[DIGITS[0]].get_T_world_frame(naming.PALM_FRAME))
         identity = np.allclose(self.T_world_palm, np.eye(4), atol=1e-12)
@@ -441,9 +442,22 @@ class CoupledSolver(Solver):
     ) -> Solution:
         t0 = time.perf_counter()
         targets = self._check_targets(targets)
-        q0 = None if q0 is None else self.hand.clip(self.hand.vector(q0))
-        iterations, done = self._solve_q(targets, q0)
+        state = self._state_q
+        # A stream passes the last solution back: the robots are there already.
+        at_state = (
+            state is not None
+            and isinstance(q0, np.ndarray)
+            and q0.shape == state.shape
+            and np.array_equal(q0, state)
+        )
+        if at_state:
+            q0 = state
+        elif q0 is not None:
+            q0 = self.hand.clip(self.hand.vector(q0))
+        self._state_q = None
+        iterations, done = self._solve_q(targets, q0, True, at_state)
         qvec = self._get_q()
+        self._state_q = qvec.copy()
         pos, rot, lim = self._quality_from_robot(qvec, targets)
         coupling = {f: float(qvec[i_dip] - r * qvec[i_pip]) for f, r, i_pip, i_dip in self._pairs}
         converged = done and max(pos.values(), default=0.0) <= self.reach_tolerance
@@ -497,6 +511,7 @@ class CoupledSolver(Solver):
         frames = [(self._robots[d].get_T_world_frame, self._tip_frames[d]) for d in digits]
         clip, lower, upper = np.clip, self.hand.lower, self.hand.upper
         pending, last = 0, None
+        self._state_q = None
         for i in range(n):
             if not valid[i]:
                 warm.gap()
@@ -524,6 +539,7 @@ class CoupledSolver(Solver):
                 pending = 0
         if progress is not None and pending:
             progress(pending)
+        self._state_q = None if last is None else last.copy()
         if self._T_palm_world is not None:
             reached = self._T_palm_world @ reached
         pos, rot = tip_errors(reached, wanted)

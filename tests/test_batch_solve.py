@@ -169,3 +169,19 @@ def test_cli_rejects_bad_jobs(recording, capsys):
         main(["solve", str(recording), "--jobs", "0"])
     assert exc.value.code == 2
     assert "positive number of processes" in capsys.readouterr().err
+
+
+def test_warm_start_at_the_last_solution_or_elsewhere(models, recording):
+    hand, _ = models
+    targets, _ = _targets(models, recording)
+    frames = [{d: T[i] for d, T in targets.items()} for i in (10, 11)]
+    solver = CoupledSolver(hand)
+    first = solver.solve(frames[0])
+    q0 = first.q_array
+    q0[hand.joint_names.index("index_middle_joint")] += 0.3  # changed in place: not the state
+    expected = CoupledSolver(hand).solve(frames[1], q0.copy())
+    got = solver.solve(frames[1], q0)
+    np.testing.assert_allclose(got.q_array, expected.q_array, atol=TOL)
+    assert got.iterations == expected.iterations
+    again = solver.solve(frames[1], got.q_array)  # the robots' own state: no re-set
+    np.testing.assert_allclose(again.q_array, got.q_array, atol=TOL)

@@ -405,6 +405,9 @@ def _cli(args: list[str], **kw) -> subprocess.CompletedProcess:
     )
 
 
+DEFAULT_MAX_ITERATIONS = CoupledSolver.__init__.__kwdefaults__["max_iterations"]
+
+
 def end_to_end(size, seed, workdir: Path) -> list[dict]:
     """``coupled-ik solve`` on simulated recordings in a subprocess, timed from outside."""
     from coupled_ik.models.naming import GLOVE_JOINT_NAMES, glove_joint, glove_joint_kinds
@@ -456,6 +459,8 @@ def end_to_end(size, seed, workdir: Path) -> list[dict]:
                     "io_and_startup_s": wall - inner,
                     "converged_pct": 100.0 * float(np.mean(solved["converged"])),
                     "iterations_mean": float(np.mean(solved["iterations"])),
+                    "at_max_iterations_pct": 100.0
+                    * float(np.mean(solved["iterations"] >= DEFAULT_MAX_ITERATIONS)),
                     "load_before": load,
                 }
             )
@@ -570,6 +575,7 @@ E2E_COLUMNS = (
     "io_and_startup_s",
     "converged_pct",
     "iterations_mean",
+    "at_max_iterations_pct",
     "load_before",
 )
 
@@ -720,7 +726,10 @@ def write_report(
             "`x_kdl`: time per frame end to end relative to the streaming p50 latency of "
             "`analytic_batch` and `kdl_nr_jl` above (in-process and in-worker figures, "
             "without their I/O). With `--jobs 2` each half of the recording cold-starts on "
-            "its first frame. `load_before`: load average (1, 5, 15 min) before the run.\n\n"
+            "its first frame. `at_max_iterations_pct`: frames that ran out of QP steps (30, "
+            "mostly the thumb near straight, cycling between postures with about the same "
+            "fingertip under sensor noise). `load_before`: load average (1, 5, 15 min) before "
+            "the run.\n\n"
         )
         w(_table(e2e, E2E_COLUMNS))
     notes = meta.get("kdl_notes") or {}

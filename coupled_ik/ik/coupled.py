@@ -238,6 +238,7 @@ class CoupledSolver(Solver):
             self._iks[d] = ik
         self._ik_list = [(self._iks[d], self._robots[d]) for d in DIGITS]
         self._state_q: np.ndarray | None = None  # the robots' joints after the last solve
+        self._q_cache: np.ndarray | None = None  # the robots' joints, None after a change
         self.robot = _HandRobots(self._robots)
         self.T_world_palm = np.array(self._robots[DIGITS[0]].get_T_world_frame(naming.PALM_FRAME))
         identity = np.allclose(self.T_world_palm, np.eye(4), atol=1e-12)
@@ -331,6 +332,7 @@ class CoupledSolver(Solver):
         self._prior_at_zero = False
 
     def _set_q(self, qvec: np.ndarray) -> None:
+        self._q_cache = None
         for d, robot in self._robots.items():
             q = robot.state.q
             q[self._q_offsets[d]] = qvec[self._digit_index[d]]
@@ -338,10 +340,13 @@ class CoupledSolver(Solver):
             robot.update_kinematics()
 
     def _get_q(self) -> np.ndarray:
-        q = np.empty(len(self.hand.joint_names))
-        for d, robot in self._robots.items():
-            q[self._digit_index[d]] = robot.state.q[self._q_offsets[d]]
-        return q
+        """The robots' joint angles (a new array); read once per change of the state."""
+        if self._q_cache is None:
+            q = np.empty(len(self.hand.joint_names))
+            for d, robot in self._robots.items():
+                q[self._digit_index[d]] = robot.state.q[self._q_offsets[d]]
+            self._q_cache = q
+        return self._q_cache.copy()
 
     def _iterate(self, n: int, digits=DIGITS) -> tuple[int, bool]:
         """Up to ``n`` QP steps of each digit, until each digit's largest step is below the
@@ -352,6 +357,7 @@ class CoupledSolver(Solver):
             active = [(self._iks[d], self._robots[d]) for d in digits]
         tol = self.tolerance
         tol2 = tol * tol
+        self._q_cache = None  # the steps move the robots
         for i in range(1, n + 1):
             remaining = []
             for step in active:

@@ -60,6 +60,7 @@ from coupled_ik.compare import AnalyticBatchRunner, Comparison, Scenario, compar
 from coupled_ik.ik import AnalyticFingerSolver, CoupledSolver, DLSSolver  # noqa: E402
 from coupled_ik.ik.qp import QPSolver  # noqa: E402
 from coupled_ik.models.hand import HandModel  # noqa: E402
+from coupled_ik.pipeline import MIN_FRAMES_PER_JOB  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -452,6 +453,7 @@ def end_to_end(size, seed, workdir: Path) -> list[dict]:
                     "frames": n,
                     "digits": k,
                     "jobs": jobs,
+                    "workers": max(1, min(jobs, n // MIN_FRAMES_PER_JOB)),
                     "wall_s": wall,
                     "fps_end_to_end": n / wall,
                     "solve_s": inner,
@@ -565,6 +567,7 @@ E2E_COLUMNS = (
     "frames",
     "digits",
     "jobs",
+    "workers",
     "wall_s",
     "fps_end_to_end",
     "us_per_frame_end_to_end",
@@ -726,7 +729,9 @@ def write_report(
             "`x_kdl`: time per frame end to end relative to the streaming p50 latency of "
             "`analytic_batch` and `kdl_nr_jl` above (in-process and in-worker figures, "
             "without their I/O). With `--jobs 2` each half of the recording cold-starts on "
-            "its first frame. `at_max_iterations_pct`: frames that ran out of QP steps (30, "
+            "its first frame; `workers`: the processes that ran (a chunk holds at least "
+            f"{MIN_FRAMES_PER_JOB:,} frames). `at_max_iterations_pct`: frames that ran out of "
+            "QP steps (30, "
             "mostly the thumb near straight, cycling between postures with about the same "
             "fingertip under sensor noise). `load_before`: load average (1, 5, 15 min) before "
             "the run.\n\n"

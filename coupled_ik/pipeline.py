@@ -100,7 +100,7 @@ def make_alignment_tracker(
     return AlignmentTracker(T_palm_glove, **kw)
 
 
-def _drift(T: np.ndarray, T0: np.ndarray) -> tuple[float, float]:
+def alignment_drift(T: np.ndarray, T0: np.ndarray) -> tuple[float, float]:
     """Translation (m) and rotation angle (rad) of T relative to T0."""
     dt = float(np.linalg.norm(T[:3, 3] - T0[:3, 3]))
     R = T[:3, :3] @ T0[:3, :3].T
@@ -424,7 +424,9 @@ class Pipeline:
                     tip_err[d][i] = sol.tip_position_error[d]
                     ori_err[d][i] = sol.tip_orientation_error[d]
                 if tracker is not None:
-                    drift_t[i], drift_r[i] = _drift(tracker.T_palm_glove, tracker.T_initial)
+                    drift_t[i], drift_r[i] = alignment_drift(
+                        tracker.T_palm_glove, tracker.T_initial
+                    )
         bar.close()
         elapsed = time.perf_counter() - t0
 
@@ -456,7 +458,7 @@ class Pipeline:
         )
         if tracker is not None:
             summary.alignment = tracker.T_palm_glove
-            summary.alignment_drift_translation, summary.alignment_drift_rotation = _drift(
+            summary.alignment_drift_translation, summary.alignment_drift_rotation = alignment_drift(
                 tracker.T_palm_glove, tracker.T_initial
             )
             summary.alignment_updates = stream.tracked

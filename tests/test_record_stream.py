@@ -444,3 +444,29 @@ def test_stream_says_what_the_glove_data_lacks(emulator_exe):
     assert "add --udp-vendor HOST:PORT" in no_vendor.stderr
     assert "raw counts: give a sensor calibration with --sensors" in no_sensors.stderr
     assert "Traceback" not in no_vendor.stderr + no_sensors.stderr
+
+
+def test_stream_tracks_a_slipping_glove_as_solve_does(tmp_path):
+    """stream --track-alignment follows the slip like solve --track-alignment (same tracker,
+    its memory from the replayed recording's own frame rate)."""
+    rec_path = tmp_path / "slip.csv"
+    r = run_cli("simulate", "-o", str(rec_path), "--motion", "grasp", "--rate", "50",
+                "--slip-mm", "0", "4", "4")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    out, ref = tmp_path / "streamed.csv", tmp_path / "solved.csv"
+    summary = tmp_path / "summary.json"
+    r = run_cli("stream", "--port", f"replay:{rec_path}", "--speed", "8", "--every-frame",
+                "--no-udp", "--track-alignment", "-o", str(out),
+                "--summary-json", str(summary))  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "alignment tracked: moved" in r.stdout
+    expected = run_cli("solve", str(rec_path), "-o", str(ref), "--track-alignment",
+                       "--no-progress", "--jobs", "1")  # fmt: skip
+    assert expected.returncode == 0, expected.stderr
+    got, want = read_table(out), read_table(ref)
+    ok = want["valid"] == 1
+    for name in HAND_JOINT_NAMES:
+        np.testing.assert_allclose(got[name][ok], want[name][ok], atol=1e-6)
+    s = json.loads(summary.read_text())
+    assert s["alignment_drift_m"] > 1e-3  # it moved towards the 5.7 mm slip
+    assert s["alignment_drift_m"] == pytest.approx(want["alignment_drift_translation"][-1])

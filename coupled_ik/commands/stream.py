@@ -33,6 +33,8 @@ from array import array
 from collections import deque
 from pathlib import Path
 
+import numpy as np
+
 from coupled_ik.commands import common, live
 from coupled_ik.errors import CoupledIKError, DeviceError
 
@@ -77,6 +79,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     live.add_source_arguments(p)
     common.add_model_arguments(p)
     common.add_solver_arguments(p)
+    common.add_tracking_arguments(p)
 
 
 class Backlog:
@@ -329,6 +332,15 @@ def _status_text(ls: LiveSolver, received: live.RateMeter, published: int, sourc
     )
 
 
+def _frame_rate(source, rate: float) -> float:
+    """Frames per second of the data (for the alignment tracker's memory): a replayed
+    recording's own rate, else the rate asked of the board or simulator."""
+    recording = getattr(source, "recording", None)
+    if recording is not None and len(recording) > 1:
+        return float(1.0 / np.median(np.diff(recording.time)))
+    return float(rate)
+
+
 def run(args: argparse.Namespace) -> int:
     from coupled_ik.drivers.network import UdpPublisher
     from coupled_ik.pipeline import Pipeline
@@ -343,11 +355,13 @@ def run(args: argparse.Namespace) -> int:
     sensors = common.load_sensors(args.sensors)
     hand = common.load_hand(args)
     glove = common.load_glove(args, hand.side)
-    pipeline = Pipeline(
-        hand, glove, common.make_solver(args, hand), common.load_alignment(args, hand.side),
-        sensors,
-    )  # fmt: skip
+    T_palm_glove = common.load_alignment(args, hand.side)
     source = live.make_source(args, sensors)
+    tracker = common.make_tracker(args, T_palm_glove, _frame_rate(source, args.rate))
+    pipeline = Pipeline(
+        hand, glove, common.make_solver(args, hand), T_palm_glove, sensors,
+        alignment_tracker=tracker,
+    )  # fmt: skip
     publisher = None
     if udp is not None:
         publisher = UdpPublisher(udp[0], udp[1], side=hand.side)
@@ -420,6 +434,14 @@ def run(args: argparse.Namespace) -> int:
         "digits": list(ls.digits),
         "output": None if output is None else str(output),
     }
+    tracker = pipeline.alignment_tracker
+    if tracker is not None:
+        from coupled_ik.pipeline import alignment_drift
+
+        drift_m, drift_rad = alignment_drift(tracker.T_palm_glove, tracker.T_initial)
+        summary["alignment_drift_m"] = drift_m
+        summary["alignment_drift_rad"] = drift_rad
+        summary["T_palm_glove"] = tracker.T_palm_glove.tolist()
     _print_summary(summary, udp, output, ls)
     if args.summary_json is not None:
         from coupled_ik.recordings import atomic_open
@@ -470,4 +492,9 @@ def _print_summary(s: dict, udp, output, ls: LiveSolver) -> None:
     )
     if udp:
         print(f"  udp: {s['published']} datagrams sent, send errors {s['send_errors']}")
+    if "alignment_drift_m" in s:
+        print(
+            f"  alignment tracked: moved {s['alignment_drift_m'] * 1e3:.2f} mm, "
+            f"{math.degrees(s['alignment_drift_rad']):.2f} deg from the initial alignment"
+        )
     sys.stdout.flush()

@@ -739,7 +739,11 @@ def write_report(
         w(_table(e2e, E2E_COLUMNS))
     notes = meta.get("kdl_notes") or {}
     if notes:
-        w("\n## KDL return codes (0 = success, -5 = E_MAX_ITERATIONS_EXCEEDED, ...)\n\n")
+        w(
+            "\n## KDL return codes (0 = success, -5 = E_MAX_ITERATIONS_EXCEEDED, -100/-101 = "
+            "LMA at a least-squares minimum) and restarts (chains re-solved from the cold seed)"
+            "\n\n"
+        )
         for key, v in notes.items():
             w(f"- {key}: {json.dumps(v)}\n")
     path_md.write_text("".join(out))
@@ -796,7 +800,9 @@ def run(argv: list[str] | None = None) -> dict:
         "e2e_command": "coupled-ik solve REC -o OUT --no-progress -j N",
         "kdl_notes": {
             f"{name} on {sc}": {
-                k: v for k, v in res.notes.items() if k in ("return_codes", "failed", "crashed")
+                k: v
+                for k, v in res.notes.items()
+                if k in ("return_codes", "restarts", "failed", "crashed")
             }
             for (name, sc), res in main.results.items()
             if name.startswith("kdl")

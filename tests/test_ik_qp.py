@@ -31,7 +31,16 @@ def _diff_deg(a, b):
     return float(np.degrees(np.max(np.abs(a.q_array - b.q_array))))
 
 
-@pytest.mark.parametrize("coupling", [None, Coupling()], ids=["uncoupled", "coupled"])
+COUPLINGS = [
+    None,
+    Coupling(),
+    Coupling(sigma_deg=20.0, robust="cauchy"),
+    Coupling(sigma_deg=10.0, robust="huber", scale=0.5),
+]
+COUPLING_IDS = ["uncoupled", "coupled", "cauchy", "huber"]
+
+
+@pytest.mark.parametrize("coupling", COUPLINGS, ids=COUPLING_IDS)
 def test_same_answers_as_coupled_solver_on_exact_targets(right_hand, coupling):
     placo = CoupledSolver(right_hand, coupling=coupling, sigma_motion_deg=10.0)
     qp = QPSolver(right_hand, coupling=coupling, sigma_motion_deg=10.0)
@@ -47,7 +56,7 @@ def test_same_answers_as_coupled_solver_on_exact_targets(right_hand, coupling):
                 assert float(np.degrees(np.max(np.abs(b.q_array - q)))) < ROUND_TRIP_DEG
 
 
-@pytest.mark.parametrize("coupling", [None, Coupling()], ids=["uncoupled", "coupled"])
+@pytest.mark.parametrize("coupling", COUPLINGS, ids=COUPLING_IDS)
 def test_same_answers_as_coupled_solver_on_noisy_targets(right_hand, coupling):
     # 2 mm and 3 deg per axis of noise. Where PlaCo's iteration stops by its step tolerance,
     # QPSolver must find the same posture; both may also cycle without converging (a property

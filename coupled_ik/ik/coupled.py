@@ -9,6 +9,10 @@ Per frame it minimizes (iterated Gauss-Newton QP steps, PlaCo ``KinematicsSolver
   + eps |q - q_rest|^2                                           regularization
   subject to q_min <= q <= q_max                                 hard joint limits
 
+With a robust coupling (``Coupling(robust="cauchy" | "huber")``) the coupling term is a
+heavy-tailed loss of the same residual, minimized by iteratively reweighted least squares: each
+finger's GearTask weight is set from its current residual before every QP step.
+
 The orientation about the fingertip's flexion axis is trusted most, yaw less (the glove's split
 joint sits proximal of the MCP and cannot follow the finger's yaw) and roll about the finger's
 long axis least. Weights are inverse variances: every knob has a unit.
@@ -45,23 +49,49 @@ from coupled_ik.models.naming import DIGITS, LONG_FINGERS
 
 _DEG = math.pi / 180.0
 
+ROBUST_LOSSES = (None, "cauchy", "huber")
+"""The coupling priors: None (Gaussian) and the heavy-tailed ones (:class:`Coupling`)."""
+
 
 @dataclasses.dataclass(frozen=True)
 class Coupling:
     """Soft linear PIP-DIP coupling ``q_dip ~ ratio * q_pip`` of the long fingers.
 
+    The prior on the residual ``e = q_dip - ratio * q_pip`` (rad) is Gaussian by default, a
+    cost ``w e^2`` with ``w = 1/sigma^2``. A Gaussian prior overrules measured data the more
+    the posture departs from the ratio line (a pinch with the DIP extended, an isolated DIP
+    bend). ``robust`` makes it heavy-tailed: with ``k = scale * sigma``,
+
+    - ``"cauchy"``: cost ``w k^2 log(1 + (e/k)^2)``; IRLS weight ``w / (1 + (e/k)^2)``;
+    - ``"huber"``: cost ``w e^2`` for ``|e| <= k``, ``w (2 k |e| - k^2)`` beyond; IRLS weight
+      ``w min(1, k/|e|)``.
+
+    Both are quadratic (the Gaussian) for ``|e| << k``. The solvers minimize them by
+    iteratively reweighted least squares: before every Gauss-Newton step the coupling's
+    weight is set from the residual at the current posture (:meth:`irls_weight`).
+
     Attributes:
         ratio: one ratio for all long fingers, or ``{finger: ratio}`` (others default 2/3).
         sigma_deg: standard deviation (deg) of ``q_dip - ratio * q_pip``; smaller is stiffer.
             0 < sigma; ``math.inf`` is the same as no coupling.
+        robust: None (Gaussian), ``"cauchy"`` or ``"huber"``.
+        scale: where a robust prior departs from the Gaussian, in units of ``sigma_deg``
+            (``k = scale * sigma``); 0 < scale < inf. Ignored without ``robust``.
     """
 
     ratio: float | Mapping[str, float] = 2.0 / 3.0
     sigma_deg: float = 30.0
+    robust: str | None = None
+    scale: float = 1.0
 
     def __post_init__(self):
         if not self.sigma_deg > 0:
             raise CoupledIKError(f"Coupling: sigma_deg must be > 0, got {self.sigma_deg}")
+        if self.robust not in ROBUST_LOSSES:
+            valid = ", ".join(repr(x) for x in ROBUST_LOSSES)
+            raise CoupledIKError(f"Coupling: robust must be one of {valid}, got {self.robust!r}")
+        if not (self.scale > 0 and math.isfinite(self.scale)):
+            raise CoupledIKError(f"Coupling: scale must be > 0 and finite, got {self.scale}")
         ratios = self.ratios()
         for f, r in ratios.items():
             if not (math.isfinite(r) and 0.0 <= r <= 2.0):
@@ -76,6 +106,41 @@ class Coupling:
     def weight(self) -> float:
         """Inverse variance (1/rad^2) of the coupling residual."""
         return 0.0 if math.isinf(self.sigma_deg) else 1.0 / (self.sigma_deg * _DEG) ** 2
+
+    @property
+    def is_robust(self) -> bool:
+        """True if the solvers must reweight the coupling (a robust loss with a weight)."""
+        return self.robust is not None and self.weight > 0
+
+    @property
+    def knee(self) -> float:
+        """``k = scale * sigma`` (rad), where a robust loss departs from the Gaussian."""
+        return self.scale * self.sigma_deg * _DEG
+
+    def irls_weight(self, residual: float) -> float:
+        """The coupling's weight (1/rad^2) at a residual ``q_dip - ratio * q_pip`` (rad): the
+        constant :attr:`weight` without ``robust``, else its IRLS reweighting."""
+        w = self.weight
+        if self.robust is None or w == 0.0:
+            return w
+        k = self.knee
+        if self.robust == "cauchy":
+            u = residual / k
+            return w / (1.0 + u * u)
+        a = abs(residual)
+        return w if a <= k else w * k / a
+
+    def cost(self, residual: float) -> float:
+        """The coupling's cost at a residual (rad), dimensionless: ``weight * residual^2``
+        without ``robust``, else the robust loss whose IRLS weight is :meth:`irls_weight`."""
+        w = self.weight
+        if self.robust is None or w == 0.0:
+            return w * float(residual) ** 2
+        k = self.knee
+        if self.robust == "cauchy":
+            return w * k * k * math.log1p((residual / k) ** 2)
+        a = abs(residual)
+        return w * a * a if a <= k else w * (2.0 * k * a - k * k)
 
 
 def digit_urdf(urdf: str, digit: str) -> str:
@@ -275,6 +340,20 @@ class CoupledSolver(Solver):
                 g.set_gear(naming.hand_joint(f, "distal"), naming.hand_joint(f, "middle"), r)
                 g.configure(f"{f}_coupling", "soft", self.coupling.weight)
                 self._gear_tasks[f] = g
+        # A robust coupling is reweighted before every QP step (IRLS): per digit's solver its
+        # gear task, the task's name, the PIP and DIP offsets in the robot's q, the ratio.
+        self._reweight: dict[placo.KinematicsSolver, tuple] | None = None
+        if self.coupling is not None and self.coupling.is_robust:
+            self._reweight = {}
+            for f, r in self.coupling.ratios().items():
+                robot = self._robots[f]
+                self._reweight[self._iks[f]] = (
+                    self._gear_tasks[f],
+                    f"{f}_coupling",
+                    robot.get_joint_offset(naming.hand_joint(f, "middle")),
+                    robot.get_joint_offset(naming.hand_joint(f, "distal")),
+                    r,
+                )
         # One joints task per digit serves as the regularization towards rest (q = 0, weight
         # eps) and, on warm starts with a motion prior, as the prior towards the previous frame.
         self._priors: dict[str, placo.JointsTask] = {}
@@ -358,10 +437,19 @@ class CoupledSolver(Solver):
         tol = self.tolerance
         tol2 = tol * tol
         self._q_cache = None  # the steps move the robots
+        reweight = self._reweight
+        irls_weight = None if reweight is None else self.coupling.irls_weight
         for i in range(1, n + 1):
             remaining = []
             for step in active:
                 ik, robot = step
+                if reweight is not None:
+                    gear = reweight.get(ik)
+                    if gear is not None:  # IRLS: the weight at the current residual
+                        task, label, i_pip, i_dip, r = gear
+                        q = robot.state.q
+                        e = q.item(i_dip) - r * q.item(i_pip)
+                        task.configure(label, "soft", irls_weight(e))
                 try:
                     dq = ik.solve(True)
                 except Exception as exc:  # placo.QPError and friends
@@ -409,7 +497,7 @@ class CoupledSolver(Solver):
                 cost += w * float(e[k]) ** 2
         for f, r, i_pip, i_dip in self._pairs:
             if f in targets:
-                cost += self.coupling.weight * float(qvec[i_dip] - r * qvec[i_pip]) ** 2
+                cost += self.coupling.cost(float(qvec[i_dip] - r * qvec[i_pip]))
         return cost
 
     def _unmirror(self, targets, q_prior: np.ndarray | None, done: bool) -> tuple[int, bool]:

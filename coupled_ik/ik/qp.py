@@ -16,7 +16,10 @@ with one row ``i`` per residual component:
   ``a = R*^T J_ang``, ``b = log3(R(q)^T R*)`` (rad); local axes: long fingers flexion = x,
   yaw = y, roll = z; thumb flexion = y, yaw = x, roll = z; ``w = 1/sigma_axis^2`` (1/rad^2);
 - PIP-DIP coupling (per long finger): ``a = e_dip - r e_pip``,
-  ``b = -(q_dip - r q_pip)``, ``w = 1/sigma_coupling^2``;
+  ``b = -(q_dip - r q_pip)``, ``w = 1/sigma_coupling^2``; a robust coupling
+  (``Coupling.robust``) sets ``w`` at every step from the residual at the current ``q``
+  (``Coupling.irls_weight``, iteratively reweighted least squares, as CoupledSolver does), and
+  its cost is the robust loss (``Coupling.cost``), not ``w b^2``;
 - motion prior (warm starts, 20 rows): ``a = e_j``, ``b = q_prev,j - q_j``;
 - regularization (20 rows): ``a = e_j``, ``b = -q_j``, ``w = regularization``.
 
@@ -86,7 +89,8 @@ class StepProblem:
         b: the residuals (m,) each row wants ``A dq`` to cancel (m or rad).
         w: row weights (m,), inverse variances (1/m^2 or 1/rad^2).
         labels: a name per row (``"index_position"``, ``"thumb_orientation_yaw"``, ...).
-        cost: the MAP cost ``sum w b^2`` at the current ``q`` (dimensionless).
+        cost: the MAP cost ``sum w b^2`` at the current ``q`` (dimensionless); a robust
+            coupling's rows count at their robust loss (``w`` holds their IRLS weights).
     """
 
     P: np.ndarray
@@ -236,6 +240,7 @@ class QPSolver(Solver):
                 i_pip = index(naming.hand_joint(f, "middle"))
                 self._coupling_rows.append((f, i_dip, i_pip, r))
         self._w_coupling = w_c
+        self._robust = coupling is not None and coupling.is_robust
         self._eye = np.eye(n)
         self._seed = seed_configuration(hand)
         self._analytic = AnalyticFingerSolver(hand) if hand.profile is not None else None
@@ -314,8 +319,10 @@ class QPSolver(Solver):
                 a = np.zeros((1, n))
                 a[0, i_dip], a[0, i_pip] = 1.0, -r
                 rows_A.append(a)
-            rows_b.append(np.array([-(q[i_dip] - r * q[i_pip])]))
-            rows_w.append(np.array([self._w_coupling]))
+            e = q[i_dip] - r * q[i_pip]
+            rows_b.append(np.array([-e]))
+            w_c = self.coupling.irls_weight(float(e)) if self._robust else self._w_coupling
+            rows_w.append(np.array([w_c]))
             labels.append(f"{f}_coupling")
         if prior is not None and self.w_motion:
             if jacobians:
@@ -354,8 +361,17 @@ class QPSolver(Solver):
             b=b,
             w=w,
             labels=tuple(labels),
-            cost=float(np.sum(w * b**2)),
+            cost=self._map_cost(b, w, labels),
         )
+
+    def _map_cost(self, b: np.ndarray, w: np.ndarray, labels: list[str]) -> float:
+        """``sum w b^2`` over the rows, with a robust coupling's rows at their robust loss."""
+        cost = float(np.sum(w * b**2))
+        if self._robust:
+            for k, label in enumerate(labels):
+                if label.endswith("_coupling"):
+                    cost += self.coupling.cost(float(-b[k])) - float(w[k] * b[k] ** 2)
+        return cost
 
     def cost(
         self,
@@ -363,11 +379,14 @@ class QPSolver(Solver):
         q: Mapping[str, float] | np.ndarray,
         q_prior: Mapping[str, float] | np.ndarray | None = None,
     ) -> float:
-        """The MAP cost (dimensionless, ``sum w r^2``) of joint angles ``q`` (rad)."""
+        """The MAP cost (dimensionless, ``sum w r^2``; a robust coupling at its robust loss)
+        of joint angles ``q`` (rad)."""
         targets = self._check_targets(targets)
         prior = None if q_prior is None else self.hand.vector(q_prior)
-        _, b, w, _ = self._residuals(targets, self.hand.vector(q), prior, True, jacobians=False)
-        return float(np.sum(w * b**2))
+        _, b, w, labels = self._residuals(
+            targets, self.hand.vector(q), prior, True, jacobians=False
+        )
+        return self._map_cost(b, w, labels)
 
     def _step(self, problem: StepProblem) -> np.ndarray:
         # A start just outside a limit (float rounding) would make the box infeasible.
@@ -423,10 +442,10 @@ class QPSolver(Solver):
                 limit = problem.cost * (1.0 + _LINE_SEARCH_SLACK) + 1e-12
                 alpha = 1.0
                 for _ in range(_LINE_SEARCH_HALVINGS):
-                    _, b, w, _ = self._residuals(
+                    _, b, w, labels = self._residuals(
                         targets, q_new, prior, with_orientation, jacobians=False
                     )
-                    if float(np.sum(w * b**2)) <= limit:
+                    if self._map_cost(b, w, labels) <= limit:
                         break
                     alpha *= 0.5
                     q_new = np.clip(q + alpha * dq, lower, upper)

@@ -47,7 +47,9 @@ Protocol
    hand-model error) are not white noise: ``benchmarks/study_replica.py`` and ``drift.py``
    cover them; here the only error source is sensor noise, so the differences between
    methods are the estimators' own.
-4. **Methods**: ``coupled`` (CoupledSolver, defaults), ``coupled_nocoupling`` (coupling
+4. **Methods**: ``coupled`` (CoupledSolver, defaults), ``coupled_gaussian`` and
+   ``coupled_cauchy`` (the Gaussian and a robust Cauchy coupling prior, :data:`MAIN_COUPLINGS`;
+   the one that is the default is the same as ``coupled``), ``coupled_nocoupling`` (coupling
    off), ``dls`` (DLSSolver, the KDL-style baseline of the paper: 6-D damped least squares,
    no coupling), real Orocos KDL via :class:`benchmarks.peers.kdl.KDLPeer` (``kdl_nr_jl``:
    ``ChainIkSolverPos_NR_JL``; ``kdl_lma``: ``ChainIkSolverPos_LMA`` with KDL's default
@@ -61,14 +63,19 @@ Protocol
    per motion at realistic noise, with the pinch split into the pinched finger (the
    decoupled posture) and the other digits.
 6. **Sigma sweep**: CoupledSolver with ``Coupling(ratio=2/3, sigma_deg=s)`` for s in 5, 10,
-   20, 30, 40, 60, 80 deg and off, at every noise level, on the same frames. The trade-off: DIP RMSE
+   20, 30, 40, 60, 80 deg and off, and the robust (heavy-tailed) priors of
+   :data:`ROBUST_SWEEP` (``Coupling(sigma_deg=s, robust="cauchy" | "huber", scale=c)``,
+   labelled ``cauchy s cC``: Gaussian for residuals well below ``c * s``, a tail that lets
+   measured data overrule the prior beyond), at every noise level, on the same frames.
+   The trade-off: DIP RMSE
    on coupled motions (grasp and free motion, all long fingers) against DIP RMSE on the
    decoupled posture (the pinched finger of the pinches). The default is chosen by a
    two-stage rule on the two joints the coupling acts on (PIP and DIP): first the pooled
    RMSE of the whole session (frame-weighted, what a user sees on this mix of motions) must
    be within 2 % of the best sigma's; among those, the least worst-class error, the larger
    of ``(PIP + DIP) / 2`` on coupled motions and on the decoupled posture (a prior must not
-   fail either kind of posture; the study's isolated DIP bends are decoupled too). Applied at
+   fail either kind of posture; the study's isolated DIP bends are decoupled too). The rule
+   ranks the Gaussian and the robust priors together. Applied at
    realistic noise, and on the scores averaged over the plausible noise range (0.25-1 deg)
    as a robustness check. (A DIP-only score with the two classes weighted equally would
    pick the weakest coupling and throw away what it does for the PIP of natural motion.)
@@ -124,6 +131,20 @@ NOISE_LEVELS_DEG = (0.0, 0.25, 0.5, 1.0, 2.0)
 SIGMAS_DEG: tuple[float | None, ...] = (5.0, 10.0, 20.0, 30.0, 40.0, 60.0, 80.0, None)
 """Coupling sigmas of the sweep (deg); None: coupling off."""
 
+ROBUST_SWEEP: tuple[tuple[str, float, float], ...] = (
+    tuple(("cauchy", 5.0, c) for c in (0.5, 1.0))
+    + tuple(("cauchy", 10.0, c) for c in (0.25, 0.5, 1.0, 2.0))
+    + tuple(("cauchy", s, c) for s in (15.0, 20.0, 30.0) for c in (0.5, 1.0, 2.0))
+    + tuple(("huber", s, 1.0) for s in (10.0, 20.0, 30.0))
+)
+"""Robust coupling priors of the sweep: (loss, sigma deg, scale)."""
+
+MAIN_COUPLINGS = {
+    "coupled_gaussian": Coupling(ratio=2 / 3, sigma_deg=30.0),
+    "coupled_cauchy": Coupling(ratio=2 / 3, sigma_deg=20.0, robust="cauchy", scale=1.0),
+}
+"""The coupling priors of the main tables next to the default (``coupled``)."""
+
 SIZES = {
     "full": {
         "grasps": 4,
@@ -133,6 +154,7 @@ SIZES = {
         "step": 3,
         "noise": NOISE_LEVELS_DEG,
         "sigmas": SIGMAS_DEG,
+        "robust": ROBUST_SWEEP,
     },
     "quick": {
         "grasps": 1,
@@ -142,6 +164,7 @@ SIZES = {
         "step": 10,
         "noise": (0.0, REALISTIC_NOISE_DEG, 2.0),
         "sigmas": (5.0, 20.0, 30.0, 80.0, None),
+        "robust": (("cauchy", 20.0, 1.0), ("huber", 20.0, 1.0)),
     },
 }
 
@@ -163,6 +186,15 @@ HEADLINE_TYPES = ("mcp_abduction", "mcp", "pip", "dip") + tuple(
 
 def sigma_label(sigma: float | None) -> str:
     return "off" if sigma is None else f"{sigma:g}"
+
+
+def coupling_label(coupling: Coupling | None) -> str:
+    """The sweep's name of a coupling prior: ``sigma 30``, ``sigma off``, ``cauchy 20 c1``."""
+    if coupling is None:
+        return "sigma off"
+    if coupling.robust is None:
+        return f"sigma {coupling.sigma_deg:g}"
+    return f"{coupling.robust} {coupling.sigma_deg:g} c{coupling.scale:g}"
 
 
 # -- motion -------------------------------------------------------------------------------------
@@ -310,6 +342,10 @@ def method_variants(rig: Rig, noise_deg: float, seed: int, with_kdl: bool) -> di
     """The methods of the main tables, by name (factories or runners)."""
     v: dict[str, object] = {
         "coupled": CoupledSolver,
+        **{
+            name: (lambda h, c=c: CoupledSolver(h, coupling=c))
+            for name, c in MAIN_COUPLINGS.items()
+        },
         "coupled_nocoupling": lambda h: CoupledSolver(h, coupling=None),
         "dls": DLSSolver,
     }
@@ -322,12 +358,27 @@ def method_variants(rig: Rig, noise_deg: float, seed: int, with_kdl: bool) -> di
     return v
 
 
-def sweep_variants(sigmas: Sequence[float | None]) -> dict[str, Callable]:
-    out: dict[str, Callable] = {}
+def sweep_couplings(
+    sigmas: Sequence[float | None], robust: Sequence[tuple[str, float, float]] = ()
+) -> dict[str, Coupling | None]:
+    """The sweep's coupling priors by label: Gaussian per sigma (None: off), then robust."""
+    out: dict[str, Coupling | None] = {}
     for s in sigmas:
-        coupling = None if s is None else Coupling(ratio=2 / 3, sigma_deg=s)
-        out[f"sigma {sigma_label(s)}"] = lambda h, c=coupling: CoupledSolver(h, coupling=c)
+        c = None if s is None else Coupling(ratio=2 / 3, sigma_deg=s)
+        out[coupling_label(c)] = c
+    for loss, s, scale in robust:
+        c = Coupling(ratio=2 / 3, sigma_deg=s, robust=loss, scale=scale)
+        out[coupling_label(c)] = c
     return out
+
+
+def sweep_variants(
+    sigmas: Sequence[float | None], robust: Sequence[tuple[str, float, float]] = ()
+) -> dict[str, Callable]:
+    return {
+        name: (lambda h, c=c: CoupledSolver(h, coupling=c))
+        for name, c in sweep_couplings(sigmas, robust).items()
+    }
 
 
 # -- metrics ------------------------------------------------------------------------------------
@@ -420,8 +471,10 @@ def run_sweep(rig, session, scenarios, size, bar) -> list[dict]:
     masks = class_masks(hand, session, size["step"])
     rows = []
     for noise, sc in scenarios.items():
-        for name, variant in sweep_variants(size["sigmas"]).items():
+        couplings = sweep_couplings(size["sigmas"], size.get("robust", ()))
+        for name, variant in sweep_variants(size["sigmas"], size.get("robust", ())).items():
             bar.set_postfix_str(f"{name}, noise {noise:g} deg")
+            coupling = couplings[name]
             table = compare(hand, {name: variant}, [sc])
             res = table.results[(name, sc.name)]
             tips = tip_distances(hand, res.q, sc.q_true)
@@ -431,7 +484,9 @@ def run_sweep(rig, session, scenarios, size, bar) -> list[dict]:
                 rows.append(
                     {
                         "variant": name,
-                        "sigma_deg": None if name.endswith("off") else float(name.split()[1]),
+                        "sigma_deg": None if coupling is None else coupling.sigma_deg,
+                        "robust": None if coupling is None else coupling.robust,
+                        "scale": None if coupling is None else coupling.scale,
                         "noise_deg": noise,
                         "class": cname,
                         "converged_pct": base["converged_pct"],
@@ -553,14 +608,32 @@ def plot_sweep(path: Path, sweep: list[dict], class_rows: list[dict], realistic:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    sig = [s for s in dict.fromkeys(r["sigma_deg"] for r in sweep)]
+    gaussian = [r for r in sweep if r.get("robust") is None]
+    families = list(
+        dict.fromkeys((r["robust"], r["scale"]) for r in sweep if r.get("robust") is not None)
+    )
+    sig = [s for s in dict.fromkeys(r["sigma_deg"] for r in gaussian)]
     finite = [s for s in sig if s is not None]
     x_off = max(finite) * 2.5 if finite else 1.0
     xs = [x_off if s is None else s for s in sig]
 
     def series(noise, cls, key="rmse_dip_deg"):
-        d = {r["sigma_deg"]: r[key] for r in sweep if r["noise_deg"] == noise and r["class"] == cls}
+        d = {
+            r["sigma_deg"]: r[key]
+            for r in gaussian
+            if r["noise_deg"] == noise and r["class"] == cls
+        }
         return [d.get(s, math.nan) for s in sig]
+
+    def robust_series(family, noise, cls, key="rmse_dip_deg"):
+        rows = [
+            r
+            for r in sweep
+            if (r.get("robust"), r.get("scale")) == family
+            and r["noise_deg"] == noise
+            and r["class"] == cls
+        ]
+        return [r["sigma_deg"] for r in rows], [r[key] for r in rows]
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     ax = axes[0]
@@ -585,10 +658,17 @@ def plot_sweep(path: Path, sweep: list[dict], class_rows: list[dict], realistic:
         xs, series(realistic, DECOUPLED_CLASS, "rmse_pip_deg"), "s--", color="tab:red", alpha=0.5,
         label="PIP, pinched finger",
     )  # fmt: skip
+    markers = "vD<>ph*"
+    for k, family in enumerate(families):
+        m = markers[k % len(markers)]
+        for cls, color in ((COUPLED_CLASS, "tab:blue"), (DECOUPLED_CLASS, "tab:red")):
+            rx, ry = robust_series(family, realistic, cls)
+            label = f"DIP, {family[0]} c={family[1]:g}" if cls == COUPLED_CLASS else None
+            ax.plot(rx, ry, m + "-.", color=color, lw=0.8, ms=4, alpha=0.8, label=label)
     ax.set_xscale("log")
     ax.set_xticks(xs)
     ax.set_xticklabels([sigma_label(s) for s in sig])
-    ax.set_xlabel("coupling sigma (deg); off = no coupling")
+    ax.set_xlabel("coupling sigma (deg); off = no coupling; dash-dot: robust priors")
     ax.set_ylabel("RMSE (deg)")
     ax.set_title(f"CoupledSolver, sensor noise {realistic:g} deg (dotted: DLS baseline)")
     ax.legend(fontsize=7)
@@ -724,7 +804,12 @@ def write_report(path: Path, meta: dict, main_rows, class_rows, sweep, choice, t
                 )
         w(_table(["method", "MCP abd", "MCP", "PIP", "DIP", "thumb", "tip mm"], rows))
     # sweep
-    w("\n## Sweep of the coupling sigma (CoupledSolver, ratio 2/3)\n\n")
+    w("\n## Sweep of the coupling sigma and of robust priors (CoupledSolver, ratio 2/3)\n\n")
+    w(
+        "Rows: the Gaussian prior by sigma (deg; off = no coupling), then the robust priors "
+        "`cauchy s cC` / `huber s cC` (`Coupling(sigma_deg=s, robust=..., scale=C)`: Gaussian "
+        "for residuals well below C * s, heavy-tailed beyond, minimized by IRLS).\n\n"
+    )
     w(
         "![sigma sweep](accuracy_sigma_sweep.png)\n\n"
         f"DIP and PIP RMSE (deg) on coupled motions (grasp and free motion) and on the "
@@ -757,7 +842,7 @@ def write_report(path: Path, meta: dict, main_rows, class_rows, sweep, choice, t
     w(
         _table(
             [
-                "sigma deg",
+                "prior",
                 "DIP coupled",
                 "DIP decoupled",
                 "DIP all",
@@ -784,7 +869,7 @@ def write_report(path: Path, meta: dict, main_rows, class_rows, sweep, choice, t
             d = next(r for r in cc if r["class"] == DECOUPLED_CLASS)["rmse_dip_deg"]
             cells.append(f"{_f(c)} / {_f(d)}")
         rows.append(cells)
-    w(_table(["sigma deg"] + [f"noise {n:g} deg" for n in noises], rows))
+    w(_table(["prior"] + [f"noise {n:g} deg" for n in noises], rows))
     w(
         "\nSelection rule: `pooled PIP+DIP` = sqrt((PIP_all^2 + DIP_all^2) / 2) over the whole "
         "session (frame-weighted); `worst class` = the larger of (PIP + DIP) / 2 on coupled "
@@ -794,7 +879,7 @@ def write_report(path: Path, meta: dict, main_rows, class_rows, sweep, choice, t
     )
     w(
         _table(
-            ["noise deg", "best sigma"],
+            ["noise deg", "best prior"],
             [[f"{c['noise_deg']:g}", c["best"].removeprefix("sigma ")] for c in meta["choices"]],
         )
     )
@@ -874,7 +959,8 @@ def run(argv: list[str] | None = None) -> dict:
     t0 = time.perf_counter()
     session = build_session(rig.hand, size, args.seed)
     n_methods = len(method_variants(rig, 0.0, 0, with_kdl))
-    total = len(size["noise"]) * (n_methods + len(size["sigmas"]))
+    n_sweep = len(sweep_couplings(size["sigmas"], size.get("robust", ())))
+    total = len(size["noise"]) * (n_methods + n_sweep)
     with tqdm(total=total, desc="accuracy", unit="run", disable=args.no_progress) as bar:
         scenarios = {
             noise: rig.scenario(session, noise, size["step"], args.seed + 100 + k)
@@ -890,15 +976,22 @@ def run(argv: list[str] | None = None) -> dict:
     targets = [t for t in (target_check(main_rows, n) for n in size["noise"]) if t]
     target = next((t for t in targets if t["noise_deg"] == realistic), {})
     current = CoupledSolver(rig.hand).coupling
-    current_label = "off" if current is None else f"{current.sigma_deg:g}"
-    best = choice["best"].removeprefix("sigma ")
+    current_label = coupling_label(current)
+    if current is None:
+        current_repr = "coupling=None"
+    else:
+        current_repr = f"Coupling(ratio=2/3, sigma_deg={current.sigma_deg:g}"
+        if current.robust is not None:
+            current_repr += f", robust={current.robust!r}, scale={current.scale:g}"
+        current_repr += ")"
+    best = choice["best"]
     nan = {"pooled": math.nan, "worst_class": math.nan}
     sc_best = choice["scores"][choice["best"]]
-    sc_cur = choice["scores"].get(f"sigma {current_label}", nan)
+    sc_cur = choice["scores"].get(current_label, nan)
     default_note = (
-        f"The default at run time (`Coupling(ratio=2/3, sigma_deg={current_label})` in "
-        f"`coupled_ik/ik/coupled.py`) scores pooled {sc_cur['pooled']:.2f}, worst class "
-        f"{sc_cur['worst_class']:.2f} deg at realistic noise; the rule picks sigma {best} "
+        f"The default at run time (`{current_repr}` in `coupled_ik/ik/coupled.py`, "
+        f"`{current_label}` in the sweep) scores pooled {sc_cur['pooled']:.2f}, worst class "
+        f"{sc_cur['worst_class']:.2f} deg at realistic noise; the rule picks `{best}` "
         f"(pooled {sc_best['pooled']:.2f}, worst class {sc_best['worst_class']:.2f} deg)."
     )
     if robust is not None:
@@ -909,7 +1002,7 @@ def run(argv: list[str] | None = None) -> dict:
         )
         default_note += (
             f" Averaged over the plausible noise levels ({levels} deg), pooled / worst class: "
-            f"{means} deg; the rule picks sigma {robust['best'].removeprefix('sigma ')}."
+            f"{means} deg; the rule picks `{robust['best']}`."
         )
     n_idx = np.arange(0, len(session.motion), size["step"])
     sc0 = next(iter(scenarios.values()))

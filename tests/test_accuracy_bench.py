@@ -56,6 +56,7 @@ def test_writes_report_json_and_figure(tiny_run):
 def test_every_method_at_every_noise_level(tiny_run):
     _, data = tiny_run
     expected = {"coupled", "coupled_nocoupling", "dls", "regression", "analytic"}
+    expected |= set(accuracy.MAIN_COUPLINGS)
     if kdl_available()[0]:
         expected |= {"kdl_nr_jl", "kdl_lma", "kdl_lma_equal"}
     for noise in (0.0, 0.5):
@@ -108,9 +109,13 @@ def test_sigma_sweep_shows_the_trade_off(tiny_run):
     stiff = _cls(sweep, "sigma 5", 0.0, accuracy.DECOUPLED_CLASS)
     off = _cls(sweep, "sigma off", 0.0, accuracy.DECOUPLED_CLASS)
     assert stiff["rmse_dip_deg"] > off["rmse_dip_deg"] + 2.0  # a stiff prior bends the DIP
+    # a robust prior lets the data overrule it on the decoupled posture
+    gauss = _cls(sweep, "sigma 20", 0.0, accuracy.DECOUPLED_CLASS)
+    cauchy = _cls(sweep, "cauchy 20 c1", 0.0, accuracy.DECOUPLED_CLASS)
+    assert cauchy["robust"] == "cauchy" and cauchy["scale"] == 1.0 and cauchy["sigma_deg"] == 20
+    assert cauchy["rmse_dip_deg"] < 0.7 * gauss["rmse_dip_deg"]
     # the default's sweep row is the main table's coupled row (same frames, same solver)
-    sigma = CoupledSolver(HandModel.default()).coupling.sigma_deg
-    name = f"sigma {sigma:g}"
+    name = accuracy.coupling_label(CoupledSolver(HandModel.default()).coupling)
     if name in {r["variant"] for r in sweep}:
         for noise in (0.0, 0.5):
             a = _cls(sweep, name, noise, "all")

@@ -137,9 +137,20 @@ def machine_info() -> dict:
             check=True,
             cwd=Path(__file__).resolve().parents[1],
         ).stdout.strip()
+    dirty = None
+    with contextlib.suppress(OSError, subprocess.CalledProcessError):
+        status = subprocess.run(
+            ["git", "status", "--porcelain", "--", "coupled_ik", "benchmarks/peers"],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=Path(__file__).resolve().parents[1],
+        ).stdout
+        dirty = [line[3:] for line in status.splitlines() if "M" in line[:2]]
     return {
         "cpu": cpu,
         "cores": os.cpu_count(),
+        "uncommitted": dirty,
         "python": platform.python_version(),
         "platform": platform.platform(),
         "versions": versions,
@@ -605,7 +616,13 @@ def write_report(
     m = meta["machine"]
     w(
         f"Machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, {m['platform']}; "
-        f"git {m['git_commit']}. Load average (1, 5, 15 min) before {meta['load_before']}, "
+        f"git {m['git_commit']}"
+        + (
+            f" (uncommitted changes in {', '.join(m['uncommitted'])})"
+            if m.get("uncommitted")
+            else ""
+        )
+        + f". Load average (1, 5, 15 min) before {meta['load_before']}, "
         f"after {meta['load_after']}. Run time {meta['elapsed_s']:.0f} s.\n\n"
     )
     w(

@@ -141,9 +141,11 @@ ROBUST_SWEEP: tuple[tuple[str, float, float], ...] = (
 
 MAIN_COUPLINGS = {
     "coupled_gaussian": Coupling(ratio=2 / 3, sigma_deg=30.0),
-    "coupled_cauchy": Coupling(ratio=2 / 3, sigma_deg=20.0, robust="cauchy", scale=1.0),
+    "coupled_cauchy": Coupling(ratio=2 / 3, sigma_deg=10.0, robust="cauchy", scale=0.5),
 }
-"""The coupling priors of the main tables next to the default (``coupled``)."""
+"""The coupling priors of the main tables next to the default (``coupled``): the Gaussian
+prior that was the default until the robust priors were swept (sigma 30 deg), and the Cauchy
+prior the sweep picked (the default since; ``coupled_cauchy`` is then ``coupled``)."""
 
 SIZES = {
     "full": {

@@ -106,7 +106,7 @@ from benchmarks.peers.kdl import KDLPeer, kdl_available  # noqa: E402
 from coupled_ik import synth  # noqa: E402
 from coupled_ik.compare import Scenario, SolverRunner, compare  # noqa: E402
 from coupled_ik.ik import CoupledSolver, DLSSolver  # noqa: E402
-from coupled_ik.ik.coupled import Coupling  # noqa: E402
+from coupled_ik.ik.coupled import DEFAULT_COUPLING  # noqa: E402
 from coupled_ik.ik.regression import (  # noqa: E402
     RegressionCalibration,
     RegressionSolver,
@@ -1096,7 +1096,7 @@ def run(argv: list[str] | None = None) -> dict:
         "elapsed_s": elapsed,
         "error_model": dataclasses.asdict(em),
         "solver_defaults": {
-            "coupled": repr(Coupling()),
+            "coupled": repr(DEFAULT_COUPLING),
             "dls": "DLSSolver defaults (damping 0.01, limits clamp, 100 iterations, 1 restart)",
         },
         "git_dirty": _git_dirty(),

@@ -107,6 +107,29 @@ def test_coupling_options(recording, tmp_path):
     )
     assert main(["solve", str(small), "-o", str(out), "--no-coupling", "--no-progress"]) == 0
     assert main(["solve", str(small), "-o", str(out), "--coupling-ratio", "1", "2"]) == 2
+    args = ["solve", str(small), "-o", str(out), "--no-progress"]
+    assert main([*args, "--coupling-robust", "huber", "--coupling-scale", "2"]) == 0
+    assert main([*args, "--coupling-robust", "none", "--coupling-sigma", "30"]) == 0
+    assert main([*args, "--coupling-scale", "0"]) != 0  # checked by Coupling
+
+
+def test_coupling_options_build_the_default_prior():
+    import argparse
+
+    from coupled_ik.commands.common import add_solver_arguments, make_solver
+    from coupled_ik.ik import DEFAULT_COUPLING, Coupling
+    from coupled_ik.models.hand import HandModel
+
+    p = argparse.ArgumentParser()
+    add_solver_arguments(p)
+    hand = HandModel.default()
+    assert make_solver(p.parse_args([]), hand).coupling == DEFAULT_COUPLING
+    c = make_solver(p.parse_args(["--coupling-sigma", "20"]), hand).coupling
+    assert c == Coupling(sigma_deg=20.0, robust="cauchy", scale=0.5)
+    c = make_solver(p.parse_args(["--coupling-robust", "none"]), hand).coupling
+    assert c.robust is None and c.sigma_deg == DEFAULT_COUPLING.sigma_deg
+    c = make_solver(p.parse_args(["--coupling-robust", "huber", "--coupling-scale", "1"]), hand)
+    assert c.coupling.robust == "huber" and c.coupling.scale == 1.0
 
 
 @pytest.mark.parametrize(

@@ -219,7 +219,7 @@ def posture(sensors):
     """One frame of a simulated grasp: the board's counts, the vendor's angles, and the
     hand posture the pipeline gives for them offline (the expected output)."""
     from coupled_ik.drivers.simulated import SimulatedSource
-    from coupled_ik.ik import CoupledSolver, Coupling
+    from coupled_ik.ik import CoupledSolver
     from coupled_ik.models.glove import GloveModel
     from coupled_ik.models.hand import HandModel
     from coupled_ik.pipeline import Pipeline
@@ -231,7 +231,7 @@ def posture(sensors):
     readings = dict(vendor)
     readings.update({j: float(sensors.maps[j](c)) for j, c in zip(CHANNELS, counts)})
     hand = HandModel.default("right")
-    pipeline = Pipeline(hand, GloveModel.default(side="right"), CoupledSolver(hand, Coupling()))
+    pipeline = Pipeline(hand, GloveModel.default(side="right"), CoupledSolver(hand))  # defaults
     sol = pipeline.solve_frame(readings)
     truth = np.array([rec["true_" + j][k] for j in hand.joint_names])
     return counts, vendor, sol.q_array, truth, hand.joint_names

@@ -42,6 +42,7 @@ from coupled_ik.models.naming import DIGITS
 
 INSTALL_HINT = "pink is the PyPI package pin-pink: pip install pin-pink (the bench extra)"
 DEFAULT_COUPLING = Coupling()
+"""The Gaussian coupling (sigma 30 deg): pink's coupling task has no robust (IRLS) variant."""
 _DEG = math.pi / 180.0
 
 
@@ -98,6 +99,11 @@ class PinkSolver(Solver):
             raise SolverError(f"PinkSolver: {exc}; {INSTALL_HINT}") from exc
         if not 0 < config_limit_gain <= 1:
             raise CoupledIKError("PinkSolver: config_limit_gain must be in (0, 1]")
+        if coupling is not None and coupling.is_robust:
+            raise CoupledIKError(
+                "PinkSolver: a robust coupling (Coupling.robust) is not implemented with "
+                "pink's joint coupling task; use a Gaussian Coupling (robust=None)"
+            )
         self._pink = pink
         self.coupling = coupling
         self.max_iterations = int(max_iterations)

@@ -92,7 +92,19 @@ def add_solver_arguments(p: argparse.ArgumentParser, default: str = "coupled") -
         "--coupling-sigma",
         type=float,
         metavar="DEG",
-        help="softness of the coupling, degrees (default 30)",
+        help="softness of the coupling near the ratio line, degrees (default 10)",
+    )
+    g.add_argument(
+        "--coupling-robust",
+        choices=("cauchy", "huber", "none"),
+        default=None,
+        help="the coupling prior's tail: cauchy (default), huber, or none (Gaussian)",
+    )
+    g.add_argument(
+        "--coupling-scale",
+        type=float,
+        metavar="C",
+        help="where a robust coupling departs from the Gaussian, in sigmas (default 0.5)",
     )
     g.add_argument("--no-coupling", action="store_true", help="turn the PIP-DIP coupling off")
     g.add_argument(
@@ -146,7 +158,9 @@ def load_alignment(args: argparse.Namespace, side: str):
 
 
 def make_solver(args: argparse.Namespace, hand, name: str | None = None):
-    from coupled_ik.ik import AnalyticFingerSolver, CoupledSolver, Coupling, DLSSolver
+    import dataclasses
+
+    from coupled_ik.ik import DEFAULT_COUPLING, AnalyticFingerSolver, CoupledSolver, DLSSolver
     from coupled_ik.models.naming import LONG_FINGERS
 
     name = name or args.solver
@@ -167,7 +181,12 @@ def make_solver(args: argparse.Namespace, hand, name: str | None = None):
                     )
             if args.coupling_sigma is not None:
                 kw["sigma_deg"] = args.coupling_sigma
-            coupling = Coupling(**kw)
+            robust = getattr(args, "coupling_robust", None)
+            if robust is not None:
+                kw["robust"] = None if robust == "none" else robust
+            if getattr(args, "coupling_scale", None) is not None:
+                kw["scale"] = args.coupling_scale
+            coupling = dataclasses.replace(DEFAULT_COUPLING, **kw)
         kw = {}
         if args.sigma_position_mm is not None:
             kw["sigma_position_mm"] = args.sigma_position_mm

@@ -2,7 +2,15 @@
 
 from coupled_ik.ik.analytic import AnalyticFingerSolver
 from coupled_ik.ik.base import Solution, Solver
-from coupled_ik.ik.coupled import CoupledSolver, Coupling
+from coupled_ik.ik.coupled import DEFAULT_COUPLING, CoupledSolver, Coupling
 from coupled_ik.ik.dls import DLSSolver
 
-__all__ = ["AnalyticFingerSolver", "CoupledSolver", "Coupling", "DLSSolver", "Solution", "Solver"]
+__all__ = [
+    "DEFAULT_COUPLING",
+    "AnalyticFingerSolver",
+    "CoupledSolver",
+    "Coupling",
+    "DLSSolver",
+    "Solution",
+    "Solver",
+]

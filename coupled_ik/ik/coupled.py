@@ -70,6 +70,9 @@ class Coupling:
     iteratively reweighted least squares: before every Gauss-Newton step the coupling's
     weight is set from the residual at the current posture (:meth:`irls_weight`).
 
+    The field defaults are the Gaussian prior with sigma 30 deg; CoupledSolver's default is
+    :data:`DEFAULT_COUPLING` (Cauchy, sigma 10 deg, scale 0.5).
+
     Attributes:
         ratio: one ratio for all long fingers, or ``{finger: ratio}`` (others default 2/3).
         sigma_deg: standard deviation (deg) of ``q_dip - ratio * q_pip``; smaller is stiffer.
@@ -143,6 +146,14 @@ class Coupling:
         return w * a * a if a <= k else w * (2.0 * k * a - k * k)
 
 
+DEFAULT_COUPLING = Coupling(ratio=2.0 / 3.0, sigma_deg=10.0, robust="cauchy", scale=0.5)
+"""CoupledSolver's default coupling: a Cauchy prior, sigma 10 deg near the ratio line, knee at
+5 deg. Chosen by the selection rule of ``benchmarks/accuracy.py`` at realistic sensor noise
+(0.5 deg) and over the plausible range (0.25-1 deg) among the Gaussian priors (sigma 5-80 deg)
+and the robust ones (``benchmarks/results/accuracy.md``). ``Coupling()``'s own field defaults
+are the Gaussian prior with sigma 30 deg, the default before."""
+
+
 def digit_urdf(urdf: str, digit: str) -> str:
     """The hand's URDF without the other digits (each digit's chain from its abduction joint
     down is removed); the palm, the digit and anything above the palm are kept."""
@@ -203,7 +214,8 @@ class CoupledSolver(Solver):
 
     Args:
         hand: the hand model.
-        coupling: the PIP-DIP coupling, or None to turn it off.
+        coupling: the PIP-DIP coupling, or None to turn it off; default
+            :data:`DEFAULT_COUPLING` (robust, Cauchy).
         sigma_position_mm: fingertip position uncertainty (mm).
         sigma_orientation_deg: uncertainty (deg) of the rotation about the fingertip's flexion
             axis (its pitch), the best-measured part of the orientation.
@@ -223,7 +235,7 @@ class CoupledSolver(Solver):
     def __init__(
         self,
         hand: HandModel,
-        coupling: Coupling | None = Coupling(),
+        coupling: Coupling | None = DEFAULT_COUPLING,
         *,
         sigma_position_mm: float = 1.0,
         sigma_orientation_deg: float = 3.0,

@@ -50,14 +50,12 @@ import pinocchio as pin
 from coupled_ik.errors import CoupledIKError, SolverError
 from coupled_ik.ik.analytic import AnalyticFingerSolver
 from coupled_ik.ik.base import Solution, Solver, Targets, seed_configuration
-from coupled_ik.ik.coupled import Coupling
+from coupled_ik.ik.coupled import DEFAULT_COUPLING, Coupling
 from coupled_ik.models import naming
 from coupled_ik.models.hand import HandModel
 from coupled_ik.models.naming import DIGITS
 
 _DEG = math.pi / 180.0
-DEFAULT_COUPLING = Coupling()
-"""CoupledSolver's default coupling (ratio 2/3, sigma 30 deg)."""
 
 _LINE_SEARCH_HALVINGS = 6
 _LINE_SEARCH_SLACK = 1e-3

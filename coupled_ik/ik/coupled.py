@@ -450,7 +450,11 @@ class CoupledSolver(Solver):
         tol2 = tol * tol
         self._q_cache = None  # the steps move the robots
         reweight = self._reweight
-        irls_weight = None if reweight is None else self.coupling.irls_weight
+        if reweight is not None:
+            # Coupling.irls_weight, with the Cauchy case inlined (it runs before every step)
+            irls_weight = self.coupling.irls_weight
+            cauchy_weight = self.coupling.weight if self.coupling.robust == "cauchy" else None
+            knee = self.coupling.knee
         for i in range(1, n + 1):
             remaining = []
             for step in active:
@@ -461,7 +465,11 @@ class CoupledSolver(Solver):
                         task, label, i_pip, i_dip, r = gear
                         q = robot.state.q
                         e = q.item(i_dip) - r * q.item(i_pip)
-                        task.configure(label, "soft", irls_weight(e))
+                        if cauchy_weight is not None:
+                            u = e / knee
+                            task.configure(label, "soft", cauchy_weight / (1.0 + u * u))
+                        else:
+                            task.configure(label, "soft", irls_weight(e))
                 try:
                     dq = ik.solve(True)
                 except Exception as exc:  # placo.QPError and friends

@@ -62,8 +62,9 @@ Protocol
    error (mm, FK of the solution against FK of the true posture), pooled over the session;
    per motion at realistic noise, with the pinch split into the pinched finger (the
    decoupled posture) and the other digits.
-6. **Sigma sweep**: CoupledSolver with ``Coupling(ratio=2/3, sigma_deg=s)`` for s in 5, 10,
-   20, 30, 40, 60, 80 deg and off, and the robust (heavy-tailed) priors of
+6. **Sigma sweep**: CoupledSolver with the Gaussian ``Coupling(ratio=2/3, sigma_deg=s,
+   robust=None)`` for s in 5, 10, 20, 30, 40, 60, 80 deg and off, and the robust
+   (heavy-tailed) priors of
    :data:`ROBUST_SWEEP` (``Coupling(sigma_deg=s, robust="cauchy" | "huber", scale=c)``,
    labelled ``cauchy s cC``: Gaussian for residuals well below ``c * s``, a tail that lets
    measured data overrule the prior beyond), at every noise level, on the same frames.
@@ -140,7 +141,7 @@ ROBUST_SWEEP: tuple[tuple[str, float, float], ...] = (
 """Robust coupling priors of the sweep: (loss, sigma deg, scale)."""
 
 MAIN_COUPLINGS = {
-    "coupled_gaussian": Coupling(ratio=2 / 3, sigma_deg=30.0),
+    "coupled_gaussian": Coupling(ratio=2 / 3, sigma_deg=30.0, robust=None),
     "coupled_cauchy": Coupling(ratio=2 / 3, sigma_deg=10.0, robust="cauchy", scale=0.5),
 }
 """The coupling priors of the main tables next to the default (``coupled``): the Gaussian
@@ -366,7 +367,7 @@ def sweep_couplings(
     """The sweep's coupling priors by label: Gaussian per sigma (None: off), then robust."""
     out: dict[str, Coupling | None] = {}
     for s in sigmas:
-        c = None if s is None else Coupling(ratio=2 / 3, sigma_deg=s)
+        c = None if s is None else Coupling(ratio=2 / 3, sigma_deg=s, robust=None)
         out[coupling_label(c)] = c
     for loss, s, scale in robust:
         c = Coupling(ratio=2 / 3, sigma_deg=s, robust=loss, scale=scale)

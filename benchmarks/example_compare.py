@@ -15,7 +15,7 @@ scenario = Scenario.from_postures(
 )  # fmt: skip
 variants = {
     "coupled": CoupledSolver,  # a factory: called with the hand
-    "coupled stiff": lambda h: CoupledSolver(h, Coupling(sigma_deg=5.0)),
+    "coupled stiff": lambda h: CoupledSolver(h, Coupling(sigma_deg=5.0, robust=None)),
     "uncoupled": lambda h: CoupledSolver(h, coupling=None),
     "dls (KDL-style)": DLSSolver(hand),  # or an instance
 }

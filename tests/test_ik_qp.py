@@ -34,10 +34,11 @@ def _diff_deg(a, b):
 COUPLINGS = [
     None,
     Coupling(),
+    Coupling(sigma_deg=30.0, robust=None),
     Coupling(sigma_deg=20.0, robust="cauchy"),
     Coupling(sigma_deg=10.0, robust="huber", scale=0.5),
 ]
-COUPLING_IDS = ["uncoupled", "coupled", "cauchy", "huber"]
+COUPLING_IDS = ["uncoupled", "default", "gaussian", "cauchy", "huber"]
 
 
 @pytest.mark.parametrize("coupling", COUPLINGS, ids=COUPLING_IDS)
@@ -133,7 +134,7 @@ def test_zero_weight_is_the_same_as_no_task(right_hand):
 
 
 def test_coupling_rows_pull_dip_to_ratio(right_hand):
-    solver = QPSolver(right_hand, coupling=Coupling(ratio=0.5, sigma_deg=1.0))
+    solver = QPSolver(right_hand, coupling=Coupling(ratio=0.5, sigma_deg=1.0, robust=None))
     q = np.zeros(20)
     i_pip = right_hand.joint_names.index("index_middle_joint")
     i_dip = right_hand.joint_names.index("index_distal_joint")

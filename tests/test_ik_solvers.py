@@ -83,7 +83,7 @@ def test_coupling_pulls_dip_towards_ratio_when_orientation_is_uninformative(righ
     # prior: the coupling then decides how the flexion is shared between PIP and DIP.
     T = _index_targets(right_hand, 30, 60, 10)
     kw = dict(sigma_orientation_deg=90.0, sigma_yaw_deg=90.0, sigma_roll_deg=90.0)
-    coupled = CoupledSolver(right_hand, Coupling(ratio=2 / 3, sigma_deg=2.0), **kw)
+    coupled = CoupledSolver(right_hand, Coupling(ratio=2 / 3, sigma_deg=2.0, robust=None), **kw)
     sol = coupled.solve({"index": T})
     q = sol.q
     pip, dip = q["index_middle_joint"], q["index_distal_joint"]

@@ -142,7 +142,9 @@ def test_pink_coupling_task_pulls_dip_to_ratio(right_hand):
     }
     T = right_hand.fingertip_frames(q)["index"]
     kw = dict(sigma_orientation_deg=90.0, sigma_yaw_deg=90.0, sigma_roll_deg=90.0)
-    sol = PinkSolver(right_hand, Coupling(ratio=2 / 3, sigma_deg=2.0), **kw).solve({"index": T})
+    sol = PinkSolver(right_hand, Coupling(ratio=2 / 3, sigma_deg=2.0, robust=None), **kw).solve(
+        {"index": T}
+    )
     assert abs(sol.coupling_residual["index"]) < math.radians(3)
     assert sol.tip_position_error["index"] < 1e-3
     free = PinkSolver(right_hand, None, **kw).solve({"index": T})

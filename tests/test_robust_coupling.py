@@ -40,7 +40,7 @@ def test_arguments_are_checked():
     for bad in (0.0, -1.0, math.inf, math.nan):
         with pytest.raises(CoupledIKError, match="scale"):
             Coupling(robust="cauchy", scale=bad)
-    assert not Coupling().is_robust
+    assert Coupling().is_robust and not Coupling(robust=None).is_robust
     assert not Coupling(sigma_deg=math.inf, robust="cauchy").is_robust  # no weight: nothing
     assert Coupling(robust="huber").is_robust
 
@@ -64,7 +64,7 @@ def test_irls_weight_is_the_loss_derivative(robust):
 
 
 def test_gaussian_loss_is_unchanged():
-    c = Coupling(sigma_deg=25.0)
+    c = Coupling(sigma_deg=25.0, robust=None)
     for e in (-0.5, 0.0, 0.2, 1.3):
         assert c.irls_weight(e) == c.weight
         assert c.cost(e) == c.weight * e**2
@@ -79,7 +79,7 @@ def test_robust_none_is_the_gaussian_exactly(right_hand):
     qs = sample_unique_postures(right_hand, 8, seed=6)
     frames = [_noisy(right_hand.fingertip_frames(q), rng, 0.002, 3.0) for q in qs]
     solvers = [
-        CoupledSolver(right_hand, Coupling(sigma_deg=15.0)),
+        CoupledSolver(right_hand, Coupling(sigma_deg=15.0, robust=None)),
         CoupledSolver(right_hand, Coupling(sigma_deg=15.0, robust=None, scale=7.0)),
         CoupledSolver(right_hand, Coupling(sigma_deg=15.0, robust="huber", scale=1e9)),
     ]
@@ -101,7 +101,7 @@ def test_measured_pose_wins_on_an_isolated_dip_bend(right_hand, sigma, robust):
     targets = {"index": right_hand.fingertip_frames(q)["index"]}
     i_dip = right_hand.joint_names.index("index_distal_joint")
     i_pip = right_hand.joint_names.index("index_middle_joint")
-    gauss = CoupledSolver(right_hand, Coupling(sigma_deg=sigma))
+    gauss = CoupledSolver(right_hand, Coupling(sigma_deg=sigma, robust=None))
     heavy = CoupledSolver(right_hand, Coupling(sigma_deg=sigma, robust=robust))
     flat = np.zeros(len(q))
     for start in (None, flat):  # cold, and warm from the flat hand
@@ -124,7 +124,7 @@ def test_stream_into_an_isolated_dip_bend(right_hand):
     targets = {"index": np.array([right_hand.fingertip_frames(q)["index"] for q in q_true])}
     errs = {}
     for name, c in (
-        ("gauss", Coupling(sigma_deg=10.0)),
+        ("gauss", Coupling(sigma_deg=10.0, robust=None)),
         ("cauchy", Coupling(sigma_deg=10.0, robust="cauchy")),
     ):
         tr = CoupledSolver(right_hand, c).solve_trajectory(targets, q0=q_true[0])
@@ -136,14 +136,17 @@ def test_stream_into_an_isolated_dip_bend(right_hand):
     assert errs["cauchy"].max() < errs["gauss"].max()
 
 
-def test_a_coupled_grasp_under_noise_still_benefits(right_hand):
+@pytest.mark.parametrize("noise_mm, noise_deg, default_bound", [(0.5, 1.0, 0.85), (2.0, 4.0, 1.0)])
+def test_a_coupled_grasp_under_noise_still_benefits(right_hand, noise_mm, noise_deg, default_bound):
+    # the default's narrow core (knee 5 deg) rejects more of the prior the noisier the data:
+    # at heavy noise it still helps, less than the wider Cauchy and Huber priors
     motion = synth.power_grasp(right_hand, n_grasps=2, seed=3)
     q_true = motion.q[::4]
     rng = np.random.default_rng(8)
     digits = list(LONG_FINGERS)
     frames = [
         _noisy({d: T for d, T in right_hand.fingertip_frames(q).items() if d in digits}, rng,
-               0.002, 4.0)
+               noise_mm * 1e-3, noise_deg)
         for q in q_true
     ]  # fmt: skip
     targets = {d: np.array([f[d] for f in frames]) for d in digits}
@@ -154,10 +157,12 @@ def test_a_coupled_grasp_under_noise_still_benefits(right_hand):
         return float(np.sqrt(np.mean((tr.q[:, dips] - q_true[:, dips]) ** 2)) / _DEG)
 
     off = dip_rmse(None)
-    cauchy = dip_rmse(Coupling(sigma_deg=20.0, robust="cauchy"))
-    huber = dip_rmse(Coupling(sigma_deg=20.0, robust="huber"))
+    cauchy = dip_rmse(Coupling(sigma_deg=20.0, robust="cauchy", scale=1.0))
+    huber = dip_rmse(Coupling(sigma_deg=20.0, robust="huber", scale=1.0))
+    default = dip_rmse(Coupling())
     assert cauchy < 0.9 * off
     assert huber < 0.9 * off
+    assert default < default_bound * off
 
 
 def test_joint_limits_hold_with_a_robust_coupling(right_hand):
@@ -181,12 +186,12 @@ def test_joint_limits_hold_with_a_robust_coupling(right_hand):
 # -- QPSolver ----------------------------------------------------------------------------------
 @pytest.mark.parametrize("robust", ["cauchy", "huber"])
 def test_qp_backend_reweights_the_same_way(right_hand, robust):
-    coupling = Coupling(sigma_deg=10.0, robust=robust)
+    coupling = Coupling(sigma_deg=10.0, robust=robust, scale=1.0)
     q = _isolated_dip_bend(right_hand)
     targets = {"index": right_hand.fingertip_frames(q)["index"]}
     placo = CoupledSolver(right_hand, coupling)
     qp = QPSolver(right_hand, coupling)
-    gauss = QPSolver(right_hand, Coupling(sigma_deg=10.0))
+    gauss = QPSolver(right_hand, Coupling(sigma_deg=10.0, robust=None))
     a, b = placo.solve(targets), qp.solve(targets)
     assert b.converged
     assert float(np.degrees(np.max(np.abs(a.q_array - b.q_array)))) < 0.05

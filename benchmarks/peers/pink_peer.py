@@ -41,7 +41,7 @@ from coupled_ik.models.hand import HandModel
 from coupled_ik.models.naming import DIGITS
 
 INSTALL_HINT = "pink is the PyPI package pin-pink: pip install pin-pink (the bench extra)"
-DEFAULT_COUPLING = Coupling()
+DEFAULT_COUPLING = Coupling(sigma_deg=30.0, robust=None)
 """The Gaussian coupling (sigma 30 deg): pink's coupling task has no robust (IRLS) variant."""
 _DEG = math.pi / 180.0
 

@@ -70,8 +70,10 @@ class Coupling:
     iteratively reweighted least squares: before every Gauss-Newton step the coupling's
     weight is set from the residual at the current posture (:meth:`irls_weight`).
 
-    The field defaults are the Gaussian prior with sigma 30 deg; CoupledSolver's default is
-    :data:`DEFAULT_COUPLING` (Cauchy, sigma 10 deg, scale 0.5).
+    The field defaults are CoupledSolver's default prior, :data:`DEFAULT_COUPLING` (Cauchy,
+    sigma 10 deg, scale 0.5), so that ``Coupling(ratio=0.7)`` changes only the ratio; pass
+    ``robust=None`` for a Gaussian prior (``Coupling(sigma_deg=30, robust=None)``, the default
+    before the robust prior).
 
     Attributes:
         ratio: one ratio for all long fingers, or ``{finger: ratio}`` (others default 2/3).
@@ -83,9 +85,9 @@ class Coupling:
     """
 
     ratio: float | Mapping[str, float] = 2.0 / 3.0
-    sigma_deg: float = 30.0
-    robust: str | None = None
-    scale: float = 1.0
+    sigma_deg: float = 10.0
+    robust: str | None = "cauchy"
+    scale: float = 0.5
 
     def __post_init__(self):
         if not self.sigma_deg > 0:
@@ -146,12 +148,11 @@ class Coupling:
         return w * a * a if a <= k else w * (2.0 * k * a - k * k)
 
 
-DEFAULT_COUPLING = Coupling(ratio=2.0 / 3.0, sigma_deg=10.0, robust="cauchy", scale=0.5)
+DEFAULT_COUPLING = Coupling()
 """CoupledSolver's default coupling: a Cauchy prior, sigma 10 deg near the ratio line, knee at
 5 deg. Chosen by the selection rule of ``benchmarks/accuracy.py`` at realistic sensor noise
 (0.5 deg) and over the plausible range (0.25-1 deg) among the Gaussian priors (sigma 5-80 deg)
-and the robust ones (``benchmarks/results/accuracy.md``). ``Coupling()``'s own field defaults
-are the Gaussian prior with sigma 30 deg, the default before."""
+and the robust ones (``benchmarks/results/accuracy.md``): ``Coupling()``'s field defaults."""
 
 
 def digit_urdf(urdf: str, digit: str) -> str:

@@ -281,9 +281,9 @@ def profile_coupled(hand, size, seed) -> dict:
         }
         for name, t in parts.items():
             rec[name] = t._acc[name] / n
-        rec["rest of solve (targets into tasks, Solution, numpy glue)"] = rec["total"] - sum(
-            v for k, v in rec.items() if k != "total"
-        )
+        rec["rest of solve (the step loop, IRLS reweighting, targets, Solution)"] = rec[
+            "total"
+        ] - sum(v for k, v in rec.items() if k != "total")
         rec["iterations_per_frame"] = iters / n
         rec["digit_steps_per_frame"] = steps / n
         rec["us_per_qp_step"] = qp / max(steps, 1)
@@ -746,7 +746,8 @@ def write_report(
             "`x_kdl`: time per frame end to end relative to the streaming p50 latency of "
             "`analytic_batch` and `kdl_nr_jl` above (in-process and in-worker figures, "
             "without their I/O). With `--jobs 2` each half of the recording cold-starts on "
-            "its first frame; `workers`: the processes that ran (a chunk holds at least "
+            "its first frame (the default `--jobs` is one per core, "
+            f"{os.cpu_count()} here); `workers`: the processes that ran (a chunk holds at least "
             f"{MIN_FRAMES_PER_JOB:,} frames). `at_max_iterations_pct`: frames that ran out of "
             "QP steps (30, "
             "mostly the thumb near straight, cycling between postures with about the same "

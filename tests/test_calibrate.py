@@ -373,6 +373,10 @@ def test_bad_input_exits_2_and_writes_nothing(name, tmp_path, capsys):
             "need at least 10",
         ),
         (["sensors", str(EXAMPLES / "poses.csv")], "no raw sensor columns|unknown column"),
+        (["hand", "--segment", "index.proximal=47"], "expected metres"),
+        (["hand", "--segment", "index.proximal=0.2"], "digits.index.proximal.*plausible range"),
+        (["hand", "--segment", "pinky.middle=0.03"], "unknown digit 'pinky'"),
+        (["hand", "--segment", "index.tip=0.03"], "expected DIGIT.SEGMENT=M"),
     ],
 )
 def test_bad_options_and_unusable_fits_exit_2(args, message, tmp_path, capsys):
@@ -383,6 +387,19 @@ def test_bad_options_and_unusable_fits_exit_2(args, message, tmp_path, capsys):
     err = capsys.readouterr().err
     assert re.search(message, err), err
     assert not out.exists()
+
+
+def test_explicit_segment_lengths_on_a_base_profile(tmp_path, capsys):
+    out = tmp_path / "cal"
+    args = ["calibrate", "hand", "--length", "0.17", "--segment", "index.proximal=0.047"]
+    assert main([*args, "--segment", "thumb.distal=0.031", "-o", str(out)]) == 0
+    p = HandProfile.load(out / "hand.yaml")
+    assert main(["calibrate", "hand", "--length", "0.17", "-o", str(tmp_path / "b")]) == 0
+    base = HandProfile.load(tmp_path / "b" / "hand.yaml")
+    assert p.digits["index"].proximal == 0.047 and p.digits["thumb"].distal == 0.031
+    assert p.digits["index"].middle == base.digits["index"].middle
+    assert p.digits["ring"] == base.digits["ring"]
+    assert "index.proximal=0.047" in capsys.readouterr().out
 
 
 def test_hand_fit_with_a_wrong_alignment_is_unusable(tmp_path, capsys):

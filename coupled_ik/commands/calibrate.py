@@ -166,6 +166,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="scale",
         help="with --length: scale the published model or Buchholz ratios (default scale)",
     )
+    src.add_argument(
+        "--segment",
+        action="append",
+        default=[],
+        metavar="DIGIT.SEGMENT=M",
+        help="an explicit segment length in metres on top of the base profile, e.g. "
+        "index.proximal=0.047 (segments proximal, middle, distal); repeat for more",
+    )
     fit = h.add_argument_group("fit to a recording")
     fit.add_argument(
         "--from-recording",
@@ -429,6 +437,34 @@ def _check_metres(value: float | None, option: str) -> None:
         )
 
 
+def _with_segments(base, items: list[str]):
+    """``base`` with the explicit ``DIGIT.SEGMENT=M`` lengths of ``--segment`` (validated
+    like a profile file: the key and the plausible range are named on error)."""
+    from coupled_ik.models.hand import HandProfile
+    from coupled_ik.models.naming import DIGITS
+
+    data = base.to_dict()
+    for item in items:
+        key, sep, value = item.partition("=")
+        digit, dot, segment = key.strip().partition(".")
+        if not (sep and dot) or segment not in ("proximal", "middle", "distal"):
+            raise CoupledIKError(
+                f"--segment {item!r}: expected DIGIT.SEGMENT=M with SEGMENT one of proximal, "
+                "middle, distal, e.g. index.proximal=0.047"
+            )
+        if digit not in DIGITS:
+            raise CoupledIKError(
+                f"--segment {item!r}: unknown digit {digit!r}; valid: {', '.join(DIGITS)}"
+            )
+        try:
+            metres = float(value)
+        except ValueError:
+            raise CoupledIKError(f"--segment {item!r}: {value!r} is not a number (m)") from None
+        _check_metres(metres, f"--segment {key}")
+        data["digits"][digit][segment] = metres
+    return HandProfile.from_dict(data, path="--segment")
+
+
 def _hand(args: argparse.Namespace) -> int:
     from coupled_ik.models.hand import HandProfile
 
@@ -446,8 +482,11 @@ def _hand(args: argparse.Namespace) -> int:
         raise CoupledIKError("--breadth needs --length")
     if len(bases) > 1:
         raise CoupledIKError(f"give one base profile, not {' and '.join(bases)}")
-    if not bases and args.from_recording is None:
-        raise CoupledIKError("give --hmct FILE, --length L [--breadth B] or --from-recording REC")
+    if not bases and args.from_recording is None and not args.segment:
+        raise CoupledIKError(
+            "give --hmct FILE, --length L [--breadth B], --segment DIGIT.SEGMENT=M or "
+            "--from-recording REC"
+        )
     _check_metres(args.length, "--length")
     _check_metres(args.breadth, "--breadth")
     if args.hmct is not None:
@@ -470,6 +509,9 @@ def _hand(args: argparse.Namespace) -> int:
     else:
         base = HandProfile.default(args.side)
         origin = "the published model"
+    if args.segment:
+        base = _with_segments(base, args.segment)
+        origin += " with " + ", ".join(args.segment)
 
     if args.from_recording is None:
         print(f"hand profile from {origin} ({base.side} hand):")

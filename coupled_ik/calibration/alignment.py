@@ -46,6 +46,7 @@ from scipy.spatial.transform import Rotation
 
 from coupled_ik.errors import CalibrationError, ProfileError
 from coupled_ik.models.naming import DIGITS, GLOVE_BASE_FRAME, PALM_FRAME, check_digits
+from coupled_ik.models.transforms import skew as _skew
 from coupled_ik.recordings import atomic_open
 
 __all__ = [
@@ -84,15 +85,6 @@ class OutlierPairWarning(AlignmentWarning):
 
 # --------------------------------------------------------------------------------------------
 # SO(3) / SE(3) helpers (vectorized)
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    """Skew matrices of vectors, shape (..., 3) -> (..., 3, 3)."""
-    out = np.zeros((*v.shape[:-1], 3, 3))
-    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
-    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
-    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
-    return out
 
 
 def _log(R: np.ndarray) -> np.ndarray:

@@ -61,6 +61,7 @@ from coupled_ik.models import naming
 from coupled_ik.models.hand import DigitGeometry, HandModel, HandProfile
 from coupled_ik.models.naming import DIGITS, HAND_JOINT_KINDS
 from coupled_ik.models.transforms import rpy_to_matrix
+from coupled_ik.models.transforms import skew as _skew
 from coupled_ik.recordings import atomic_open
 
 __all__ = [
@@ -355,14 +356,6 @@ def _subsample(n: int, max_frames: int) -> np.ndarray:
     if n <= max_frames:
         return np.arange(n)
     return np.unique(np.round(np.linspace(0, n - 1, max_frames)).astype(int))
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    out = np.zeros((*v.shape[:-1], 3, 3))
-    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
-    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
-    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
-    return out
 
 
 def _log_batch(E: np.ndarray) -> np.ndarray:

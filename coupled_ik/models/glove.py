@@ -86,6 +86,7 @@ from coupled_ik.models.kinematics import KinematicTree
 from coupled_ik.models.naming import DIGITS, GLOVE_BASE_FRAME, GLOVE_JOINT_NAMES
 from coupled_ik.models.profile_io import Reader, dump_yaml, load_yaml
 from coupled_ik.models.transforms import log_SO3, make_T, rot_y
+from coupled_ik.models.transforms import skew as _skew
 from coupled_ik.models.urdf import UrdfBuilder
 
 log = logging.getLogger(__name__)
@@ -453,19 +454,6 @@ def glove_generated_files() -> dict[str, str]:
 
 
 # -- batched serial-chain kinematics (product of exponentials) ------------------------------
-
-
-def _skew(w: np.ndarray) -> np.ndarray:
-    """(..., 3) -> (..., 3, 3) cross-product matrices."""
-    z = np.zeros(w.shape[:-1])
-    return np.stack(
-        [
-            np.stack([z, -w[..., 2], w[..., 1]], -1),
-            np.stack([w[..., 2], z, -w[..., 0]], -1),
-            np.stack([-w[..., 1], w[..., 0], z], -1),
-        ],
-        -2,
-    )
 
 
 def _rodrigues(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:

@@ -51,6 +51,16 @@ def inv_T(T: np.ndarray) -> np.ndarray:
     return Ti
 
 
+def skew(v: np.ndarray) -> np.ndarray:
+    """Cross-product (skew) matrices of vectors, shape (..., 3) -> (..., 3, 3)."""
+    v = np.asarray(v, dtype=float)
+    out = np.zeros((*v.shape[:-1], 3, 3))
+    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
+    return out
+
+
 def log_SO3(R: np.ndarray) -> np.ndarray:
     """Rotation vector (rad) of a rotation matrix, robust near 0 and pi."""
     cos = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)

@@ -219,18 +219,7 @@ class PinkSolver(Solver):
                     qvec[index(naming.hand_joint(f, "distal"))]
                     - r * qvec[index(naming.hand_joint(f, "middle"))]
                 )
-        converged = done and max(pos.values(), default=0.0) <= self.reach_tolerance
-        return Solution(
-            q_array=qvec,
-            joint_names=self.hand.joint_names,
-            converged=bool(converged),
-            iterations=iterations,
-            tip_position_error=pos,
-            tip_orientation_error=rot,
-            coupling_residual=coupling,
-            at_limits=lim,
-            solve_time=time.perf_counter() - t0,
-        )
+        return self._solution(qvec, done, iterations, (pos, rot, lim), t0, coupling)
 
 
 __all__ = ["INSTALL_HINT", "PinkSolver", "pink_available"]

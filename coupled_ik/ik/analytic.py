@@ -126,11 +126,7 @@ class AnalyticFingerSolver(Solver):
             qd, reach = self.solve_digit(d, T)
             q[self._digit_index[d]] = qd[0]
             ok &= bool(reach[0])
-        pos, rot, lim = self._quality(q, targets)
-        converged = ok and max(pos.values(), default=0.0) <= self.reach_tolerance
-        return Solution(
-            q, self.hand.joint_names, converged, 1, pos, rot, {}, lim, time.perf_counter() - t0
-        )
+        return self._solution(q, ok, 1, self._quality(q, targets), t0)
 
 
 def total_flexion_limit(hand: HandModel, digit: str) -> float:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import abc
 import dataclasses
 import math
+import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
@@ -225,6 +226,32 @@ class Solver(abc.ABC):
         return out
 
     # -- helpers for subclasses ------------------------------------------------------------
+    def _solution(
+        self,
+        qvec: np.ndarray,
+        done: bool,
+        iterations: int,
+        quality: tuple[dict[str, float], dict[str, float], tuple[str, ...]],
+        t0: float,
+        coupling: dict[str, float] | None = None,
+    ) -> Solution:
+        """The :class:`Solution` of a solve that started at ``perf_counter() == t0``: converged
+        when the solver met its own criterion (``done``) and every fingertip is within
+        :attr:`reach_tolerance`. ``quality`` is what :meth:`_quality` returns."""
+        pos, rot, lim = quality
+        converged = done and max(pos.values(), default=0.0) <= self.reach_tolerance
+        return Solution(
+            q_array=qvec,
+            joint_names=self.hand.joint_names,
+            converged=bool(converged),
+            iterations=iterations,
+            tip_position_error=pos,
+            tip_orientation_error=rot,
+            coupling_residual={} if coupling is None else coupling,
+            at_limits=lim,
+            solve_time=time.perf_counter() - t0,
+        )
+
     def _check_targets(self, targets: Targets) -> dict[str, np.ndarray]:
         if not isinstance(targets, Mapping):
             raise CoupledIKError("targets must be a mapping {digit: T_palm_tip}")

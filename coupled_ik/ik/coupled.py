@@ -573,20 +573,9 @@ class CoupledSolver(Solver):
         iterations, done = self._solve_q(targets, q0, True, at_state)
         qvec = self._get_q()
         self._state_q = qvec.copy()
-        pos, rot, lim = self._quality_from_robot(qvec, targets)
         coupling = {f: float(qvec[i_dip] - r * qvec[i_pip]) for f, r, i_pip, i_dip in self._pairs}
-        converged = done and max(pos.values(), default=0.0) <= self.reach_tolerance
-        return Solution(
-            q_array=qvec,
-            joint_names=self.hand.joint_names,
-            converged=bool(converged),
-            iterations=iterations,
-            tip_position_error=pos,
-            tip_orientation_error=rot,
-            coupling_residual=coupling,
-            at_limits=lim,
-            solve_time=time.perf_counter() - t0,
-        )
+        quality = self._quality_from_robot(qvec, targets)
+        return self._solution(qvec, done, iterations, quality, t0, coupling)
 
     def solve_trajectory(
         self,

@@ -96,17 +96,7 @@ class DLSSolver(Solver):
             pos2, rot2, lim2 = self._quality(q2, targets)
             if max(pos2.values()) < max(pos.values()):
                 q, pos, rot, lim = q2, pos2, rot2, lim2
-        converged = max(pos.values(), default=0.0) <= self.reach_tolerance
-        return Solution(
-            q_array=q,
-            joint_names=hand.joint_names,
-            converged=bool(converged),
-            iterations=iterations,
-            tip_position_error=pos,
-            tip_orientation_error=rot,
-            at_limits=lim,
-            solve_time=time.perf_counter() - t0,
-        )
+        return self._solution(q, True, iterations, (pos, rot, lim), t0)
 
     def _newton(self, q: np.ndarray, targets: dict[str, np.ndarray]) -> tuple[np.ndarray, int]:
         """Newton-Raphson steps with a damped pseudo-inverse, per digit chain."""

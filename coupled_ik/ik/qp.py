@@ -492,19 +492,7 @@ class QPSolver(Solver):
                     q[index(naming.hand_joint(f, "distal"))]
                     - r * q[index(naming.hand_joint(f, "middle"))]
                 )
-        converged = done and max(pos.values(), default=0.0) <= self.reach_tolerance
-        sol = Solution(
-            q_array=q,
-            joint_names=self.hand.joint_names,
-            converged=bool(converged),
-            iterations=iterations,
-            tip_position_error=pos,
-            tip_orientation_error=rot,
-            coupling_residual=coupling,
-            at_limits=lim,
-            solve_time=time.perf_counter() - t0,
-        )
-        return sol, history
+        return self._solution(q, done, iterations, (pos, rot, lim), t0, coupling), history
 
 
 __all__ = ["DEFAULT_COUPLING", "PROXQP_INSTALL_HINT", "QPSolver", "StepProblem"]

@@ -165,16 +165,4 @@ class RegressionSolver(Solver):
                 q[index(naming.hand_joint(d, "abduction"))] = split - c.split_flat.get(d, 0.0)
         q = self.hand.clip(q)
         targets = self._check_targets(targets or {})
-        pos, rot, lim = self._quality(q, targets)
-        converged = max(pos.values(), default=0.0) <= self.reach_tolerance
-        return Solution(
-            q,
-            self.hand.joint_names,
-            bool(converged),
-            1,
-            pos,
-            rot,
-            {},
-            lim,
-            time.perf_counter() - t0,
-        )
+        return self._solution(q, True, 1, self._quality(q, targets), t0)

@@ -116,7 +116,7 @@ from coupled_ik.models import naming  # noqa: E402
 from coupled_ik.models.anthropometry import profile_from_hand_size  # noqa: E402
 from coupled_ik.models.glove import GloveModel, default_alignment  # noqa: E402
 from coupled_ik.models.hand import DEFAULT_HAND_LENGTH, HandModel  # noqa: E402
-from coupled_ik.models.transforms import inv_T, make_T  # noqa: E402
+from coupled_ik.models.transforms import exp_SO3, inv_T, make_T  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 _DEG = math.pi / 180.0
@@ -214,15 +214,6 @@ ERROR_MODEL_NOTES = {
     "fist_deg": "the participant's fist for the vendor calibration (MCP, PIP, DIP), mean",
     "fist_sd_deg": "... and its spread over participants",
 }
-
-
-def _rotvec(v: np.ndarray) -> np.ndarray:
-    angle = float(np.linalg.norm(v))
-    if angle < 1e-12:
-        return np.eye(3)
-    k = v / angle
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
 
 
 # -- participants and sessions ------------------------------------------------------------------
@@ -381,8 +372,8 @@ def _slip_walk(
     out = []
     for _ in range(n):
         state = rho * state + innov * sd * rng.standard_normal(sd.size)
-        base = make_T(_rotvec(state[3:6]), state[:3])
-        mount = make_T(_rotvec(np.array([state[6], 0.0, 0.0])), [0.0, state[7], state[8]])
+        base = make_T(exp_SO3(state[3:6]), state[:3])
+        mount = make_T(exp_SO3(np.array([state[6], 0.0, 0.0])), [0.0, state[7], state[8]])
         out.append((base, mount))
     return out
 

@@ -67,7 +67,7 @@ from coupled_ik.ik.base import Solver, Targets
 from coupled_ik.models import naming
 from coupled_ik.models.hand import HandModel
 from coupled_ik.models.naming import DIGITS, HAND_JOINT_KINDS
-from coupled_ik.models.transforms import make_T
+from coupled_ik.models.transforms import exp_SO3, make_T
 
 MODES = ("stream", "cold")
 
@@ -207,11 +207,7 @@ class Scenario:
             for d in digits:
                 T = T_all[d]
                 if sp > 0 or so > 0:
-                    R = (
-                        T[:3, :3] @ _rotvec_to_matrix(rng.normal(0.0, so, 3))
-                        if so > 0
-                        else T[:3, :3]
-                    )
+                    R = T[:3, :3] @ exp_SO3(rng.normal(0.0, so, 3)) if so > 0 else T[:3, :3]
                     p = T[:3, 3] + (rng.normal(0.0, sp, 3) if sp > 0 else 0.0)
                     T = make_T(R, p)
                 frame[d] = T
@@ -259,15 +255,6 @@ class Scenario:
                 if true_column(joint) in recording:
                     q_true[:, j] = recording[true_column(joint)]
         return cls(name, frames, q_true=q_true, mode=mode, readings=readings)
-
-
-def _rotvec_to_matrix(v: np.ndarray) -> np.ndarray:
-    angle = float(np.linalg.norm(v))
-    if angle < 1e-12:
-        return np.eye(3)
-    k = v / angle
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * (K @ K)
 
 
 # -- running ------------------------------------------------------------------------------------

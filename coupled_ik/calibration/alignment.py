@@ -46,6 +46,7 @@ from scipy.spatial.transform import Rotation
 
 from coupled_ik.errors import CalibrationError, ProfileError
 from coupled_ik.models.naming import DIGITS, GLOVE_BASE_FRAME, PALM_FRAME, check_digits
+from coupled_ik.models.transforms import exp_SO3 as _exp
 from coupled_ik.models.transforms import skew as _skew
 from coupled_ik.recordings import atomic_open
 
@@ -91,17 +92,6 @@ def _log(R: np.ndarray) -> np.ndarray:
     """Rotation vectors (rad) of rotation matrices, (..., 3, 3) -> (..., 3)."""
     shape = R.shape[:-2]
     return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(*shape, 3)
-
-
-def _exp(w: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a rotation vector (rad), Rodrigues' formula."""
-    theta = math.sqrt(float(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]))
-    K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-    if theta < 1e-8:
-        return np.eye(3) + K + 0.5 * (K @ K)
-    a = math.sin(theta) / theta
-    b = (1.0 - math.cos(theta)) / (theta * theta)
-    return np.eye(3) + a * K + b * (K @ K)
 
 
 def _log1(R: np.ndarray) -> np.ndarray:

@@ -61,6 +61,19 @@ def skew(v: np.ndarray) -> np.ndarray:
     return out
 
 
+def exp_SO3(w: Sequence[float]) -> np.ndarray:
+    """Rotation matrix of a rotation vector (rad): Rodrigues' formula, exact to second order
+    near 0."""
+    w = np.asarray(w, dtype=float)
+    theta = float(np.linalg.norm(w))
+    K = skew(w)
+    if theta < 1e-8:
+        return np.eye(3) + K + 0.5 * (K @ K)
+    a = np.sin(theta) / theta
+    b = (1.0 - np.cos(theta)) / (theta * theta)
+    return np.eye(3) + a * K + b * (K @ K)
+
+
 def log_SO3(R: np.ndarray) -> np.ndarray:
     """Rotation vector (rad) of a rotation matrix, robust near 0 and pi."""
     cos = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)

@@ -53,6 +53,7 @@ import numpy as np
 if __package__ in (None, ""):  # run as a script: make the repository importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchmarks.speed import load_average  # noqa: E402
 from coupled_ik.drivers.network import decode_hand_datagram, encode_glove_datagram  # noqa: E402
 from coupled_ik.drivers.protocol import DEFAULT_CHANNEL_MAP, channel_joint_name  # noqa: E402
 
@@ -117,13 +118,6 @@ def machine_info() -> dict:
         "git_commit": commit,
         "modified_files": dirty,
     }
-
-
-def load_average() -> list[float] | None:
-    try:
-        return [round(x, 2) for x in os.getloadavg()]
-    except OSError:
-        return None
 
 
 # -- the parts -------------------------------------------------------------------------------

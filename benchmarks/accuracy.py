@@ -50,13 +50,15 @@ Protocol
 4. **Methods**: ``coupled`` (CoupledSolver, defaults), ``coupled_gaussian`` and
    ``coupled_cauchy`` (the Gaussian and a robust Cauchy coupling prior, :data:`MAIN_COUPLINGS`;
    the one that is the default is the same as ``coupled``), ``coupled_nocoupling`` (coupling
-   off), ``dls`` (DLSSolver, the KDL-style baseline of the paper: 6-D damped least squares,
-   no coupling), real Orocos KDL via :class:`benchmarks.peers.kdl.KDLPeer` (``kdl_nr_jl``:
-   ``ChainIkSolverPos_NR_JL``; ``kdl_lma``: ``ChainIkSolverPos_LMA`` with KDL's default
-   weights, orientation at 0.01; ``kdl_lma_equal``: LMA with equal weights, the real-KDL
-   twin of ``dls``), ``regression`` (RegressionSolver, the vendor's linear map from each
-   finger's bend reading, calibrated from a flat hand and a natural fist recorded through
-   the glove at the same noise level), ``analytic`` (AnalyticFingerSolver, closed form).
+   off), ``coupled_nomotion`` (temporal prior off: the default before the motion sweep),
+   ``coupled_noprior`` (both off: exact on exact targets), ``dls`` (DLSSolver, the KDL-style
+   baseline of the paper: 6-D damped least squares, no coupling), real Orocos KDL via
+   :class:`benchmarks.peers.kdl.KDLPeer` (``kdl_nr_jl``: ``ChainIkSolverPos_NR_JL``;
+   ``kdl_lma``: ``ChainIkSolverPos_LMA`` with KDL's default weights, orientation at 0.01;
+   ``kdl_lma_equal``: LMA with equal weights, the real-KDL twin of ``dls``), ``regression``
+   (RegressionSolver, the vendor's linear map from each finger's bend reading, calibrated from a
+   flat hand and a natural fist recorded through the glove at the same noise level),
+   ``analytic`` (AnalyticFingerSolver, closed form).
 5. **Metrics**: joint RMSE (deg) per joint type against the ground truth (long fingers: MCP
    abduction, MCP, PIP, DIP; thumb: CMC abduction, CMC flexion, MCP, IP) and the fingertip
    error (mm, FK of the solution against FK of the true posture), pooled over the session;
@@ -80,7 +82,14 @@ Protocol
    realistic noise, and on the scores averaged over the plausible noise range (0.25-1 deg)
    as a robustness check. (A DIP-only score with the two classes weighted equally would
    pick the weakest coupling and throw away what it does for the PIP of natural motion.)
-7. **Target** (issue 5): DIP RMSE of ``coupled`` at least 30 % below ``dls`` at realistic
+7. **Motion sweep**: CoupledSolver (default coupling) with the temporal prior
+   ``sigma_motion_deg`` in :data:`MOTION_SIGMAS_DEG` (deg per frame, at this benchmark's
+   33 frames/s; off: pure warm starts) at every noise level. Near a straight digit one
+   combination of its flexions barely moves the fingertip, so sensor noise moves the estimate
+   along it freely (the thumb most: its MCP lower limit is below 0); the prior towards the
+   previous frame holds it, and costs a lag on fast motion and a bias on exact targets. The
+   default is the least all-joint RMSE averaged over the plausible noise range (0.25-1 deg).
+8. **Target** (issue 5): DIP RMSE of ``coupled`` at least 30 % below ``dls`` at realistic
    noise, PIP and MCP RMSE no worse; the report states whether it is met.
 """
 
@@ -110,6 +119,7 @@ from benchmarks.speed import load_average, machine_info  # noqa: E402
 from coupled_ik import synth  # noqa: E402
 from coupled_ik.compare import JOINT_TYPES, RunResult, Scenario, compare, joint_type  # noqa: E402
 from coupled_ik.ik import AnalyticFingerSolver, CoupledSolver, Coupling, DLSSolver  # noqa: E402
+from coupled_ik.ik.coupled import DEFAULT_SIGMA_MOTION_DEG  # noqa: E402
 from coupled_ik.ik.regression import (  # noqa: E402
     RegressionCalibration,
     RegressionSolver,
@@ -140,6 +150,9 @@ ROBUST_SWEEP: tuple[tuple[str, float, float], ...] = (
 )
 """Robust coupling priors of the sweep: (loss, sigma deg, scale)."""
 
+MOTION_SIGMAS_DEG: tuple[float | None, ...] = (None, 3.0, 5.0, 7.0, 10.0, 15.0, 20.0)
+"""Temporal priors of the motion sweep (``sigma_motion_deg``, deg per frame); None: off."""
+
 MAIN_COUPLINGS = {
     "coupled_gaussian": Coupling(ratio=2 / 3, sigma_deg=30.0, robust=None),
     "coupled_cauchy": Coupling(ratio=2 / 3, sigma_deg=10.0, robust="cauchy", scale=0.5),
@@ -158,6 +171,7 @@ SIZES = {
         "noise": NOISE_LEVELS_DEG,
         "sigmas": SIGMAS_DEG,
         "robust": ROBUST_SWEEP,
+        "motion_sigmas": MOTION_SIGMAS_DEG,
     },
     "quick": {
         "grasps": 1,
@@ -168,6 +182,7 @@ SIZES = {
         "noise": (0.0, REALISTIC_NOISE_DEG, 2.0),
         "sigmas": (5.0, 20.0, 30.0, 80.0, None),
         "robust": (("cauchy", 20.0, 1.0), ("huber", 20.0, 1.0)),
+        "motion_sigmas": (None, 3.0, 10.0),
     },
 }
 
@@ -350,6 +365,8 @@ def method_variants(rig: Rig, noise_deg: float, seed: int, with_kdl: bool) -> di
             for name, c in MAIN_COUPLINGS.items()
         },
         "coupled_nocoupling": lambda h: CoupledSolver(h, coupling=None),
+        "coupled_nomotion": lambda h: CoupledSolver(h, sigma_motion_deg=None),
+        "coupled_noprior": lambda h: CoupledSolver(h, coupling=None, sigma_motion_deg=None),
         "dls": DLSSolver,
     }
     if with_kdl:
@@ -430,6 +447,8 @@ def selected_errors(
         row[f"rmse_{t}_deg"] = float(np.sqrt(np.mean(e**2))) if e.size else math.nan
     th = err[ok & np.char.startswith(types.astype(str), "thumb")[None, :]]
     row["rmse_thumb_deg"] = float(np.sqrt(np.mean(th**2))) if th.size else math.nan
+    every = err[ok]
+    row["rmse_all_deg"] = float(np.sqrt(np.mean(every**2))) if every.size else math.nan
     digit_of = [j.split("_", 1)[0] for j in hand.joint_names]
     digit_mask = np.stack(
         [mask[:, [k for k, d2 in enumerate(digit_of) if d2 == d]].any(axis=1) for d in DIGITS],
@@ -499,6 +518,59 @@ def run_sweep(rig, session, scenarios, size, bar) -> list[dict]:
                 )
             bar.update(1)
     return rows
+
+
+def motion_label(sigma: float | None) -> str:
+    """The motion sweep's name of a temporal prior: ``motion 7``, ``motion off``."""
+    return f"motion {sigma_label(sigma)}"
+
+
+def run_motion_sweep(rig, session, scenarios, size, bar) -> list[dict]:
+    """Motion-prior sweep rows (per ``sigma_motion_deg`` and noise level, whole session),
+    CoupledSolver with its default coupling, on the main tables' frames."""
+    hand = rig.hand
+    mask = class_masks(hand, session, size["step"])["all"]
+    rows = []
+    for noise, sc in scenarios.items():
+        for sigma in size["motion_sigmas"]:
+            name = motion_label(sigma)
+            bar.set_postfix_str(f"{name}, noise {noise:g} deg")
+            variant = {name: lambda h, s=sigma: CoupledSolver(h, sigma_motion_deg=s)}
+            table = compare(hand, variant, [sc])
+            res = table.results[(name, sc.name)]
+            tips = tip_distances(hand, res.q, sc.q_true)
+            r = selected_errors(hand, sc, res, mask, tips)
+            ok = sc.valid
+            rows.append(
+                {
+                    "variant": name,
+                    "sigma_motion_deg": sigma,
+                    "noise_deg": noise,
+                    "iterations_mean": float(res.iterations[ok].mean()) if ok.any() else math.nan,
+                    "throughput_fps": table.rows[0]["throughput_fps"],
+                    **r,
+                }
+            )
+            bar.update(1)
+    return rows
+
+
+def choose_motion(rows: list[dict], lo: float, hi: float) -> dict | None:
+    """The motion sweep's rule: the least all-joint RMSE (every joint of every digit, the
+    whole session) averaged over the noise levels in [lo, hi] (deg)."""
+    noises = sorted({r["noise_deg"] for r in rows if lo <= r["noise_deg"] <= hi})
+    if not noises:
+        return None
+    names = list(dict.fromkeys(r["variant"] for r in rows))
+    mean = {
+        v: float(
+            np.mean(
+                [r["rmse_all_deg"] for r in rows if r["variant"] == v and r["noise_deg"] in noises]
+            )
+        )
+        for v in names
+    }
+    return {"noise_deg": noises, "best": min(mean, key=mean.get), "scores": mean}
 
 
 PLAUSIBLE_NOISE_DEG = (0.25, 1.0)
@@ -697,7 +769,9 @@ def plot_sweep(path: Path, sweep: list[dict], class_rows: list[dict], realistic:
     plt.close(fig)
 
 
-def write_report(path: Path, meta: dict, main_rows, class_rows, sweep, choice, target) -> None:
+def write_report(
+    path: Path, meta: dict, main_rows, class_rows, sweep, choice, target, motion_rows=()
+) -> None:
     out: list[str] = []
     w = out.append
     realistic = meta["realistic_noise_deg"]
@@ -887,6 +961,37 @@ def write_report(path: Path, meta: dict, main_rows, class_rows, sweep, choice, t
         )
     )
     w(f"\n{meta['default_note']}\n")
+    motion = meta.get("motion_sweep")
+    if motion_rows:
+        w("\n## Sweep of the temporal prior (CoupledSolver, default coupling)\n\n")
+        w(
+            "`sigma_motion_deg` (deg per frame; here 33 frames/s): on a warm start the joints "
+            "are pulled towards the previous frame's solution with this standard deviation "
+            "(off: a pure warm start). All-joint RMSE (deg, every joint of every digit over the "
+            "whole session) by noise level, and the mean QP steps per frame:\n\n"
+        )
+        noises = list(dict.fromkeys(r["noise_deg"] for r in motion_rows))
+        names = list(dict.fromkeys(r["variant"] for r in motion_rows))
+        rows = []
+        for v in names:
+            cells = [v.removeprefix("motion ")]
+            for n in noises:
+                r = next(x for x in motion_rows if x["variant"] == v and x["noise_deg"] == n)
+                cells.append(f"{_f(r['rmse_all_deg'])} ({r['iterations_mean']:.1f})")
+            rows.append(cells)
+        w(_table(["sigma_motion"] + [f"noise {n:g} deg" for n in noises], rows))
+        w(f"\nPer joint type at realistic noise ({realistic:g} deg):\n\n")
+        rows = []
+        for r in motion_rows:
+            if r["noise_deg"] == realistic:
+                rows.append(
+                    [r["variant"].removeprefix("motion ")]
+                    + [_f(r[f"rmse_{t}_deg"]) for t in HEADLINE_TYPES]
+                    + [_f(r["tip_error_mean_mm"])]
+                )
+        w(_table(["sigma_motion"] + [TYPE_LABELS[t] for t in HEADLINE_TYPES] + ["tip mm"], rows))
+        if motion:
+            w(f"\n{motion['note']}\n")
     notes = [r for r in main_rows if r.get("kdl_failed") or r.get("kdl_crashed")]
     if any(r["variant"].startswith("kdl") for r in main_rows):
         w("\n## KDL return codes\n\n")
@@ -963,7 +1068,8 @@ def run(argv: list[str] | None = None) -> dict:
     session = build_session(rig.hand, size, args.seed)
     n_methods = len(method_variants(rig, 0.0, 0, with_kdl))
     n_sweep = len(sweep_couplings(size["sigmas"], size.get("robust", ())))
-    total = len(size["noise"]) * (n_methods + n_sweep)
+    n_motion = len(size["motion_sigmas"])
+    total = len(size["noise"]) * (n_methods + n_sweep + n_motion)
     with tqdm(total=total, desc="accuracy", unit="run", disable=args.no_progress) as bar:
         scenarios = {
             noise: rig.scenario(session, noise, size["step"], args.seed + 100 + k)
@@ -971,6 +1077,7 @@ def run(argv: list[str] | None = None) -> dict:
         }
         main_rows, class_rows = run_methods(rig, session, scenarios, size, args.seed, with_kdl, bar)
         sweep = run_sweep(rig, session, scenarios, size, bar)
+        motion_rows = run_motion_sweep(rig, session, scenarios, size, bar)
     elapsed = time.perf_counter() - t0
 
     choices = [choose_sigma(sweep, n) for n in size["noise"]]
@@ -1007,6 +1114,27 @@ def run(argv: list[str] | None = None) -> dict:
             f" Averaged over the plausible noise levels ({levels} deg), pooled / worst class: "
             f"{means} deg; the rule picks `{robust['best']}`."
         )
+    motion_choice = choose_motion(motion_rows, *PLAUSIBLE_NOISE_DEG)
+    motion_meta = None
+    if motion_choice is not None:
+        current_motion = CoupledSolver(rig.hand).w_motion
+        cur = motion_label(DEFAULT_SIGMA_MOTION_DEG if current_motion is not None else None)
+        levels = ", ".join(f"{n:g}" for n in motion_choice["noise_deg"])
+        means = ", ".join(
+            f"{v.removeprefix('motion ')}: {x:.2f}" for v, x in motion_choice["scores"].items()
+        )
+        motion_meta = {
+            "choice": motion_choice,
+            "default": cur,
+            "note": (
+                f"Selection rule: the least all-joint RMSE averaged over the plausible noise "
+                f"levels ({levels} deg): {means} deg; the rule picks `{motion_choice['best']}`. "
+                f"The default at run time (`DEFAULT_SIGMA_MOTION_DEG` in "
+                f"`coupled_ik/ik/coupled.py`) is `{cur}`. The sweep varies the temporal prior "
+                f"with the default coupling, and the coupling sweep above runs with the default "
+                f"temporal prior: one factor at a time."
+            ),
+        }
     n_idx = np.arange(0, len(session.motion), size["step"])
     sc0 = next(iter(scenarios.values()))
     meta = {
@@ -1031,6 +1159,7 @@ def run(argv: list[str] | None = None) -> dict:
         "choices": [{"noise_deg": c["noise_deg"], "best": c["best"]} for c in choices],
         "target_by_noise": targets,
         "default_note": default_note,
+        "motion_sweep": motion_meta,
     }
     plot_sweep(out_dir / f"{stem}_sigma_sweep.png", sweep, class_rows, realistic)
     data = {
@@ -1041,13 +1170,14 @@ def run(argv: list[str] | None = None) -> dict:
         "main": main_rows,
         "classes": class_rows,
         "sweep": sweep,
+        "motion_sweep": motion_rows,
     }
     from coupled_ik.compare import _jsonable
 
     data = _jsonable(data)
     (out_dir / f"{stem}.json").write_text(json.dumps(data, indent=2) + "\n")
     report = out_dir / f"{stem}.md"
-    write_report(report, meta, main_rows, class_rows, sweep, choice, target)
+    write_report(report, meta, main_rows, class_rows, sweep, choice, target, motion_rows)
     if stem != "accuracy":  # the figure link in the report names the full run's file
         text = report.read_text().replace("accuracy_sigma_sweep.png", f"{stem}_sigma_sweep.png")
         report.write_text(text)

@@ -33,6 +33,11 @@ from coupled_ik.recordings import (
 INVALID_POLICIES = ("flag", "fail")
 
 MIN_FRAMES_PER_JOB = 2000
+
+CHUNK_LEAD_IN = 200
+"""Frames before a chunk's start that a worker solves first, and throws away, when a recording
+is split over processes (``jobs`` > 1): the chunk then starts warm from where the stream would
+be (the solver's temporal prior makes a stream's solution depend on the frames before it)."""
 """Fewest valid frames per worker process of :meth:`Pipeline.solve_recording`: below it the
 process start and the cold start of a chunk cost more than they save."""
 
@@ -348,10 +353,11 @@ class Pipeline:
             on_invalid: ``"flag"`` (mark and count) or ``"fail"`` (raise on the first one).
             label: text for the progress bar.
             jobs: worker processes (None: one per core). With N > 1 the recording is split
-                into N contiguous chunks solved in parallel; each chunk starts with a cold
-                solve of its first valid frame instead of a warm start from the frame before
-                it, so results agree with ``jobs=1`` up to the solver tolerance (unless the
-                cold start picks another IK branch than the warm-started stream had). Chunks
+                into N contiguous chunks solved in parallel; each chunk but the first starts
+                by solving the :data:`CHUNK_LEAD_IN` frames before it (cold-started, results
+                thrown away) and goes on warm from there, so results agree with ``jobs=1`` up
+                to the solver tolerance (unless the lead-in settles on another IK branch than
+                the stream had). Chunks
                 hold at least :data:`MIN_FRAMES_PER_JOB` frames; alignment tracking and
                 solvers on glove readings always run in one process (they are sequential).
 
@@ -464,8 +470,7 @@ class Pipeline:
             summary.alignment_updates = stream.tracked
         return cols, summary
 
-    def _solve_chunk(self, mat, names, ok, digits, start, stop, progress) -> Trajectory:
-        """Frames ``start:stop`` of a recording's glove angles, the first one cold-started."""
+    def _chunk_targets(self, mat, names, ok, digits, start, stop):
         glove = self.glove
         Q = np.zeros((stop - start, len(glove.joint_names)))
         column = {name: i for i, name in enumerate(glove.joint_names)}
@@ -474,8 +479,23 @@ class Pipeline:
         valid = ok[start:stop]
         Q[~valid] = 0.0  # not solved; keeps NaN out of the FK
         T_glove = glove.fingertip_frames_batch(Q)
-        targets = {d: self.T_palm_glove @ T_glove[d] for d in digits}
-        return self.solver.solve_trajectory(targets, valid, progress=progress)
+        return {d: self.T_palm_glove @ T_glove[d] for d in digits}, valid
+
+    def _solve_chunk(
+        self, mat, names, ok, digits, start, stop, progress, lead_in: int = 0
+    ) -> Trajectory:
+        """Frames ``start:stop`` of a recording's glove angles. With ``lead_in``, the frames
+        before ``start`` (at most that many) are solved first, cold-started, and their last
+        valid solution is the chunk's warm start; else the chunk's first frame is cold."""
+        q0 = None
+        a = max(0, start - lead_in)
+        if a < start:
+            targets, valid = self._chunk_targets(mat, names, ok, digits, a, start)
+            if valid.any():
+                lead = self.solver.solve_trajectory(targets, valid)
+                q0 = lead.q[np.flatnonzero(valid)[-1]]
+        targets, valid = self._chunk_targets(mat, names, ok, digits, start, stop)
+        return self.solver.solve_trajectory(targets, valid, q0=q0, progress=progress)
 
     def _solve_batch(self, mat, names, ok, digits, jobs, progress) -> Trajectory:
         self.glove.vector(dict.fromkeys(names, 0.0))  # unknown glove joints: the usual error
@@ -490,7 +510,7 @@ class Pipeline:
         chunks = list(zip(bounds[:-1].tolist(), bounds[1:].tolist()))
         parts = parallel.map_chunks(
             lambda start, stop, report: self._solve_chunk(
-                mat, names, ok, digits, start, stop, report
+                mat, names, ok, digits, start, stop, report, CHUNK_LEAD_IN
             ),
             chunks,
             progress,

@@ -19,7 +19,8 @@ from coupled_ik.ik import CoupledSolver  # noqa: E402
 from coupled_ik.models.hand import HandModel  # noqa: E402
 from coupled_ik.models.naming import LONG_FINGERS  # noqa: E402
 
-TINY = ["--quick", "--step", "20", "--free-s", "2", "--noise", "0", "0.5", "--no-progress"]
+# every 6th frame (17 frames/s): the temporal prior is per frame and lags on sparser streams
+TINY = ["--quick", "--step", "6", "--free-s", "2", "--noise", "0", "0.5", "--no-progress"]
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +44,13 @@ def test_writes_report_json_and_figure(tiny_run):
     out, data = tiny_run
     assert json.loads((out / "accuracy_quick.json").read_text()) == data
     md = (out / "accuracy_quick.md").read_text()
-    for text in ("Headline", "realistic noise", "Per motion", "Sweep of the coupling sigma"):
+    for text in (
+        "Headline",
+        "realistic noise",
+        "Per motion",
+        "Sweep of the coupling sigma",
+        "Sweep of the temporal prior",
+    ):
         assert text in md
     assert "accuracy_quick_sigma_sweep.png" in md
     png = (out / "accuracy_quick_sigma_sweep.png").read_bytes()
@@ -55,7 +62,8 @@ def test_writes_report_json_and_figure(tiny_run):
 
 def test_every_method_at_every_noise_level(tiny_run):
     _, data = tiny_run
-    expected = {"coupled", "coupled_nocoupling", "dls", "regression", "analytic"}
+    expected = {"coupled", "coupled_nocoupling", "coupled_nomotion", "coupled_noprior"}
+    expected |= {"dls", "regression", "analytic"}
     expected |= set(accuracy.MAIN_COUPLINGS)
     if kdl_available()[0]:
         expected |= {"kdl_nr_jl", "kdl_lma", "kdl_lma_equal"}
@@ -83,12 +91,13 @@ def test_class_metrics_agree_with_compare(tiny_run):
 
 def test_exact_methods_are_exact_without_noise(tiny_run):
     _, data = tiny_run
-    for v in ("coupled_nocoupling", "analytic"):
+    for v in ("coupled_noprior", "analytic"):
         r = _main(data, v, 0.0)
         for t in ("mcp", "pip", "dip", "thumb_cmc", "thumb_mcp", "thumb_ip"):
             assert r[f"rmse_{t}_deg"] < 0.5, (v, t)
-    # the thumb is not left on its mirrored branch (CoupledSolver's warm-start fix)
-    r = _main(data, "coupled", 0.0)
+    # the thumb is not left on its mirrored branch (CoupledSolver's warm-start fix); without
+    # the temporal prior, which lags at this tiny run's 5 frames/s
+    r = _main(data, "coupled_nomotion", 0.0)
     assert max(r[f"rmse_thumb_{k}_deg"] for k in ("cmc", "mcp", "ip")) < 1.0
     # noise makes the closed form worse
     assert (
@@ -99,7 +108,7 @@ def test_exact_methods_are_exact_without_noise(tiny_run):
 def test_vendor_regression_misses_the_pinch(tiny_run):
     _, data = tiny_run
     pinched = _cls(data["classes"], "regression", 0.0, accuracy.DECOUPLED_CLASS)
-    exact = _cls(data["classes"], "coupled_nocoupling", 0.0, accuracy.DECOUPLED_CLASS)
+    exact = _cls(data["classes"], "coupled_noprior", 0.0, accuracy.DECOUPLED_CLASS)
     assert pinched["rmse_dip_deg"] > 10.0 > exact["rmse_dip_deg"]
 
 
@@ -126,6 +135,42 @@ def test_sigma_sweep_shows_the_trade_off(tiny_run):
     target = data["target"]
     assert target["noise_deg"] == 0.5 and isinstance(target["met"], bool)
     assert target["dip_met"] == (target["dip_change_pct"] <= -30.0)
+
+
+def test_motion_sweep_trades_noise_for_lag(tiny_run):
+    _, data = tiny_run
+    rows = data["motion_sweep"]
+    by = {(r["variant"], r["noise_deg"]): r for r in rows}
+    assert {v for v, _ in by} == {accuracy.motion_label(s) for s in (None, 3.0, 10.0)}
+    # exact targets: no prior is best (a prior only lags); noise: a prior helps
+    assert by[("motion off", 0.0)]["rmse_all_deg"] < by[("motion 3", 0.0)]["rmse_all_deg"]
+    assert by[("motion 10", 0.5)]["rmse_all_deg"] < by[("motion off", 0.5)]["rmse_all_deg"]
+    # ... and it settles each frame in fewer QP steps
+    assert by[("motion 10", 0.5)]["iterations_mean"] < by[("motion off", 0.5)]["iterations_mean"]
+    # the sweep's row without a prior is the main table's coupled_nomotion row
+    assert by[("motion off", 0.5)]["rmse_dip_deg"] == pytest.approx(
+        _main(data, "coupled_nomotion", 0.5)["rmse_dip_deg"]
+    )
+    choice = data["meta"]["motion_sweep"]["choice"]
+    assert choice["noise_deg"] == [0.5]  # the plausible range holds only 0.5 of these levels
+    assert choice["best"] == min(choice["scores"], key=choice["scores"].get)
+    assert choice["scores"]["motion 10"] == pytest.approx(by[("motion 10", 0.5)]["rmse_all_deg"])
+
+
+def test_choose_motion_averages_over_the_plausible_range():
+    rows = [
+        {"variant": v, "noise_deg": n, "rmse_all_deg": x}
+        for v, n, x in (
+            ("motion off", 0.25, 1.0),
+            ("motion off", 1.0, 4.0),
+            ("motion 5", 0.25, 1.5),
+            ("motion 5", 1.0, 2.0),
+            ("motion 5", 2.0, 99.0),  # outside the range: ignored
+        )
+    ]
+    c = accuracy.choose_motion(rows, 0.25, 1.0)
+    assert c["best"] == "motion 5" and c["scores"] == {"motion off": 2.5, "motion 5": 1.75}
+    assert accuracy.choose_motion(rows, 5.0, 6.0) is None
 
 
 def test_natural_free_motion_keeps_the_coupling_with_its_spread():
@@ -156,3 +201,21 @@ def test_session_labels_the_pinched_finger():
     assert np.all(masks[accuracy.DECOUPLED_CLASS][pinch].sum(axis=1) == 4)
     assert not masks[accuracy.DECOUPLED_CLASS][~pinch].any()
     assert np.array_equal(masks["all"].sum(axis=1), np.full(len(pinch), 20))
+
+
+def test_the_temporal_prior_does_not_hold_the_thumb_on_its_mirrored_branch():
+    # Exact targets of the benchmark's free motion where a stream once stayed on the thumb's
+    # mirrored branch for 0.9 s (errors to 40 deg): the branch check compares the data alone,
+    # since the prior towards the previous frame favours whichever branch the stream is on.
+    hand = HandModel.default()
+    session = accuracy.build_session(hand, dict(accuracy.SIZES["full"]), 0)
+    q_true = session.motion.q[4400:4700]
+    targets = {"thumb": np.array([hand.fingertip_frames(q)["thumb"] for q in q_true])}
+    thumb = [i for i, n in enumerate(hand.joint_names) if n.startswith("thumb")]
+    mcp = hand.joint_names.index("thumb_middle_joint")
+    assert q_true[:, mcp].min() > math.radians(5)  # the true thumb is never mirrored here
+    tr = CoupledSolver(hand).solve_trajectory(targets, q0=q_true[0])
+    err = np.degrees(np.abs(tr.q[:, thumb] - q_true[:, thumb])).max(axis=1)
+    assert err.max() < 20.0 and tr.q[:, mcp].min() > -math.radians(1)
+    exact = CoupledSolver(hand, sigma_motion_deg=None).solve_trajectory(targets, q0=q_true[0])
+    assert np.degrees(np.abs(exact.q[:, thumb] - q_true[:, thumb])).max() < 0.5

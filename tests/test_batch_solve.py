@@ -99,6 +99,8 @@ def _solved(res):
 def test_jobs_2_equals_jobs_1(models, recording, monkeypatch):
     hand, glove = models
     monkeypatch.setattr(pipeline_module, "MIN_FRAMES_PER_JOB", 50)
+    # the second chunk (frame 150 on) starts its lead-in cold at frame 50, not at the start
+    monkeypatch.setattr(pipeline_module, "CHUNK_LEAD_IN", 100)
     rec = read_recording(recording)
     pipe = Pipeline(hand, glove, CoupledSolver(hand))
     serial, s1 = pipe.solve_recording(rec, jobs=1)
@@ -110,11 +112,17 @@ def test_jobs_2_equals_jobs_1(models, recording, monkeypatch):
     ok = serial["valid"] == 1
     a, b = _solved(serial), _solved(chunked)
     assert np.isnan(a[~ok]).all() and np.isnan(b[~ok]).all()
-    # The second chunk starts with a cold solve instead of a warm start: the same postures
-    # up to the solver tolerance.
+    # The second chunk's lead-in brings it to where the stream is: the same postures up to
+    # the solver tolerance.
     np.testing.assert_allclose(a[ok], b[ok], atol=TOL)
     np.testing.assert_allclose(serial["index_tip_error"], chunked["index_tip_error"], atol=1e-6)
     assert abs(s1.converged - s2.converged) <= 2
+    # Without the lead-in the chunk starts cold and the temporal prior carries the
+    # difference over the next frames.
+    monkeypatch.setattr(pipeline_module, "CHUNK_LEAD_IN", 0)
+    cold, _ = pipe.solve_recording(rec, jobs=2)
+    d = np.abs(_solved(cold) - a)[ok].max(axis=1)
+    assert d[:140].max() == 0.0 and d.max() > 10 * TOL
 
 
 def test_jobs_resolution_and_small_recordings(models, recording):
@@ -152,6 +160,7 @@ def test_map_chunks_raises_worker_errors():
 
 def test_cli_jobs_2_equals_jobs_1(recording, tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(pipeline_module, "MIN_FRAMES_PER_JOB", 50)
+    monkeypatch.setattr(pipeline_module, "CHUNK_LEAD_IN", 100)
     outs = []
     for jobs in ("1", "2"):
         out = tmp_path / f"out{jobs}.csv"
@@ -183,5 +192,8 @@ def test_warm_start_at_the_last_solution_or_elsewhere(models, recording):
     got = solver.solve(frames[1], q0)
     np.testing.assert_allclose(got.q_array, expected.q_array, atol=TOL)
     assert got.iterations == expected.iterations
-    again = solver.solve(frames[1], got.q_array)  # the robots' own state: no re-set
-    np.testing.assert_allclose(again.q_array, got.q_array, atol=TOL)
+    # the robots' own state: no re-set, the same as from a copy (the temporal prior moves
+    # the solution a little towards q0 at every solve, so again != got)
+    again_expected = CoupledSolver(hand).solve(frames[1], got.q_array.copy())
+    again = solver.solve(frames[1], got.q_array)
+    np.testing.assert_allclose(again.q_array, again_expected.q_array, atol=TOL)

@@ -66,7 +66,7 @@ def test_joint_types():
 def test_every_kind_of_variant_on_the_same_scenarios(right_hand):
     scenarios = [_scenario(right_hand), _scenario(right_hand, mode="stream")]
     variants = {
-        "coupled": CoupledSolver(right_hand, coupling=None),  # an instance
+        "coupled": CoupledSolver(right_hand, coupling=None, sigma_motion_deg=None),  # exact
         "dls": DLSSolver,  # a factory: the class itself
         "floor": AnalyticBatchRunner(right_hand),  # a Runner
         "floor_class": AnalyticBatchRunner,  # a Runner class as its own factory
@@ -114,7 +114,8 @@ def test_stream_warm_starts_and_cold_does_not(right_hand):
 def test_invalid_frames_are_skipped_and_counted(right_hand):
     sc = _scenario(right_hand, n=5, mode="stream")
     sc.frames[2] = None
-    table = compare(right_hand, {"coupled": CoupledSolver(right_hand, coupling=None)}, [sc])
+    exact = CoupledSolver(right_hand, coupling=None, sigma_motion_deg=None)
+    table = compare(right_hand, {"coupled": exact}, [sc])
     row = table.rows[0]
     assert row["invalid"] == 1 and row["solved"] == 4
     res = table.results[("coupled", sc.name)]

@@ -98,7 +98,7 @@ def test_joint_limits_hold_and_unreachable_is_flagged(right_hand):
 
 
 def test_error_decreases_and_converges_within_a_few_steps(right_hand):
-    solver = QPSolver(right_hand, coupling=None, regularization=0.0)
+    solver = QPSolver(right_hand, coupling=None, sigma_motion_deg=None, regularization=0.0)
     rng = np.random.default_rng(4)
     for q in sample_unique_postures(right_hand, 5, seed=5):
         targets = right_hand.fingertip_frames(q)

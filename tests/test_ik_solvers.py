@@ -24,7 +24,8 @@ def _max_err_deg(sol, q):
 @pytest.mark.parametrize("side", ["right", "left"])
 def test_coupled_round_trip_cold_and_warm(side):
     hand = HandModel.default(side)
-    solver = CoupledSolver(hand, coupling=None)
+    # no priors: exact on exact targets (the temporal prior would pull towards q0)
+    solver = CoupledSolver(hand, coupling=None, sigma_motion_deg=None)
     rng = np.random.default_rng(1)
     for q in sample_unique_postures(hand, 40, seed=2):
         targets = hand.fingertip_frames(q)

@@ -101,8 +101,12 @@ def test_measured_pose_wins_on_an_isolated_dip_bend(right_hand, sigma, robust):
     targets = {"index": right_hand.fingertip_frames(q)["index"]}
     i_dip = right_hand.joint_names.index("index_distal_joint")
     i_pip = right_hand.joint_names.index("index_middle_joint")
-    gauss = CoupledSolver(right_hand, Coupling(sigma_deg=sigma, robust=None))
-    heavy = CoupledSolver(right_hand, Coupling(sigma_deg=sigma, robust=robust))
+    # the coupling alone: without the temporal prior, which a warm start from the flat hand
+    # would make pull towards it
+    gauss = CoupledSolver(right_hand, Coupling(sigma_deg=sigma, robust=None), sigma_motion_deg=None)
+    heavy = CoupledSolver(
+        right_hand, Coupling(sigma_deg=sigma, robust=robust), sigma_motion_deg=None
+    )
     flat = np.zeros(len(q))
     for start in (None, flat):  # cold, and warm from the flat hand
         g, h = gauss.solve(targets, start), heavy.solve(targets, start)
@@ -152,8 +156,9 @@ def test_a_coupled_grasp_under_noise_still_benefits(right_hand, noise_mm, noise_
     targets = {d: np.array([f[d] for f in frames]) for d in digits}
     dips = [right_hand.joint_names.index(hand_joint(f, "distal")) for f in digits]
 
-    def dip_rmse(coupling):
-        tr = CoupledSolver(right_hand, coupling).solve_trajectory(targets, q0=q_true[0])
+    def dip_rmse(coupling):  # the coupling's effect alone, without the temporal prior
+        solver = CoupledSolver(right_hand, coupling, sigma_motion_deg=None)
+        tr = solver.solve_trajectory(targets, q0=q_true[0])
         return float(np.sqrt(np.mean((tr.q[:, dips] - q_true[:, dips]) ** 2)) / _DEG)
 
     off = dip_rmse(None)

@@ -2,11 +2,17 @@
 
 from coupled_ik.ik.analytic import AnalyticFingerSolver
 from coupled_ik.ik.base import Solution, Solver
-from coupled_ik.ik.coupled import DEFAULT_COUPLING, CoupledSolver, Coupling
+from coupled_ik.ik.coupled import (
+    DEFAULT_COUPLING,
+    DEFAULT_SIGMA_MOTION_DEG,
+    CoupledSolver,
+    Coupling,
+)
 from coupled_ik.ik.dls import DLSSolver
 
 __all__ = [
     "DEFAULT_COUPLING",
+    "DEFAULT_SIGMA_MOTION_DEG",
     "AnalyticFingerSolver",
     "CoupledSolver",
     "Coupling",

@@ -148,6 +148,16 @@ class Coupling:
         return w * a * a if a <= k else w * (2.0 * k * a - k * k)
 
 
+DEFAULT_SIGMA_MOTION_DEG = 7.0
+"""CoupledSolver's default temporal prior (deg per frame): on a warm start the joints are pulled
+towards ``q0`` (the previous frame's solution) with this standard deviation. Near a straight
+digit one combination of its flexions barely moves the fingertip (a singularity), and sensor
+noise moves the estimate along it freely; the prior holds it. Chosen by the motion-prior sweep
+of ``benchmarks/accuracy.py`` (the least all-joint RMSE over the plausible noise of 0.25-1 deg,
+at 33 frames/s; ``benchmarks/results/accuracy.md``). It is a per-frame quantity: faster streams
+move less per frame, so the same value is relatively looser at 100 Hz. ``None`` turns it off
+(pure warm starts, as for exact targets, where any prior is a bias)."""
+
 DEFAULT_COUPLING = Coupling()
 """CoupledSolver's default coupling: a Cauchy prior, sigma 10 deg near the ratio line, knee at
 5 deg. Chosen by the selection rule of ``benchmarks/accuracy.py`` at realistic sensor noise
@@ -223,8 +233,9 @@ class CoupledSolver(Solver):
         sigma_yaw_deg: uncertainty (deg) about the remaining axis across the finger (yaw).
         sigma_roll_deg: uncertainty (deg) about the finger's own long axis; ``math.inf``
             ignores it.
-        sigma_motion_deg: temporal prior (deg per frame) towards ``q0`` on warm starts; None
-            turns it off.
+        sigma_motion_deg: temporal prior (deg per frame) towards ``q0`` on warm starts (the
+            previous frame's solution in a stream, the previous valid one after a gap); None
+            turns it off. Default :data:`DEFAULT_SIGMA_MOTION_DEG`.
         regularization: weight of ``|q - q_rest|^2`` (1/rad^2), resolves what data leave free.
         max_iterations: QP steps at most per solve (cold starts get twice as many).
         tolerance: stop when the largest joint step is below this (rad).
@@ -242,7 +253,7 @@ class CoupledSolver(Solver):
         sigma_orientation_deg: float = 3.0,
         sigma_yaw_deg: float = 30.0,
         sigma_roll_deg: float = 60.0,
-        sigma_motion_deg: float | None = None,
+        sigma_motion_deg: float | None = DEFAULT_SIGMA_MOTION_DEG,
         regularization: float = 1e-6,
         max_iterations: int = 30,
         tolerance: float = 1e-5,
@@ -540,13 +551,20 @@ class CoupledSolver(Solver):
         mirrored = [d for d, i in self._mirror_joints.items() if d in targets and q[i] < 0.0]
         if not mirrored:
             return 0, done
-        cost = self._cost_from_robot(targets, q_prior)
+        # The branches are compared on the data (and the rest regularization) alone: a motion
+        # prior towards the previous frame favours the branch the stream is on, right or
+        # wrong, and would hold a digit on the mirrored branch for as long as it moves
+        # slowly. The re-solve runs without it for the same reason.
+        cost = self._cost_from_robot(targets, None)
         seed = q.copy()
         for d in mirrored:
             seed[self._digit_index[d]] = self._analytic.solve_digit(d, targets[d])[0][0]
+        if q_prior is not None:
+            self._set_prior(None)
+            self._configure(frozenset(targets), with_orientation=True, motion=False)
         self._set_q(seed)
         n, done2 = self._iterate(self.max_iterations)
-        if self._cost_from_robot(targets, q_prior) < cost:
+        if self._cost_from_robot(targets, None) < cost:
             return n, done2
         self._set_q(q)
         return n, done

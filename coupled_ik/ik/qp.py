@@ -50,7 +50,7 @@ import pinocchio as pin
 from coupled_ik.errors import CoupledIKError, SolverError
 from coupled_ik.ik.analytic import AnalyticFingerSolver
 from coupled_ik.ik.base import Solution, Solver, Targets, seed_configuration
-from coupled_ik.ik.coupled import DEFAULT_COUPLING, Coupling
+from coupled_ik.ik.coupled import DEFAULT_COUPLING, DEFAULT_SIGMA_MOTION_DEG, Coupling
 from coupled_ik.models import naming
 from coupled_ik.models.hand import HandModel
 from coupled_ik.models.naming import DIGITS
@@ -129,7 +129,7 @@ class QPSolver(Solver):
         sigma_yaw_deg: uncertainty (deg) about the yaw axis across the finger.
         sigma_roll_deg: uncertainty (deg) about the finger's long axis; ``math.inf`` ignores it.
         sigma_motion_deg: temporal prior (deg per frame) towards ``q0`` on warm starts; None
-            turns it off.
+            turns it off. Default :data:`DEFAULT_SIGMA_MOTION_DEG`, as CoupledSolver.
         regularization: weight of ``|q - q_rest|^2`` (1/rad^2), ``q_rest = 0``.
         max_iterations: Gauss-Newton steps at most per solve (cold starts get twice as many).
         tolerance: stop when the largest joint step is below this (rad).
@@ -165,7 +165,7 @@ class QPSolver(Solver):
         sigma_orientation_deg: float = 3.0,
         sigma_yaw_deg: float = 30.0,
         sigma_roll_deg: float = 60.0,
-        sigma_motion_deg: float | None = None,
+        sigma_motion_deg: float | None = DEFAULT_SIGMA_MOTION_DEG,
         regularization: float = 1e-6,
         max_iterations: int = 30,
         tolerance: float = 1e-7,

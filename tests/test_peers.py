@@ -124,7 +124,7 @@ def test_a_worker_failure_is_reported_not_raised(right_hand):
 @needs_pink
 @pytest.mark.parametrize("start", ["cold", "warm"])
 def test_pink_finds_the_ground_truth(right_hand, start):
-    solver = PinkSolver(right_hand, coupling=None)
+    solver = PinkSolver(right_hand, coupling=None, sigma_motion_deg=None)  # no priors: exact
     rng = np.random.default_rng(5)
     for q in sample_unique_postures(right_hand, 8, seed=6):
         q0 = None if start == "cold" else right_hand.clip(q + rng.normal(0.0, 0.05, q.shape))

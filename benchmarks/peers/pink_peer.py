@@ -35,7 +35,7 @@ import numpy as np
 from coupled_ik.errors import CoupledIKError, SolverError
 from coupled_ik.ik.analytic import AnalyticFingerSolver
 from coupled_ik.ik.base import Solution, Solver, Targets, seed_configuration
-from coupled_ik.ik.coupled import Coupling
+from coupled_ik.ik.coupled import DEFAULT_SIGMA_MOTION_DEG, Coupling
 from coupled_ik.models import naming
 from coupled_ik.models.hand import HandModel
 from coupled_ik.models.naming import DIGITS
@@ -62,7 +62,8 @@ class PinkSolver(Solver):
         hand: the hand model.
         coupling: the PIP-DIP coupling, or None to turn it off.
         sigma_position_mm, sigma_orientation_deg, sigma_yaw_deg, sigma_roll_deg,
-            sigma_motion_deg, regularization: as in CoupledSolver (mm, deg, 1/rad^2).
+            sigma_motion_deg, regularization: as in CoupledSolver (mm, deg, 1/rad^2), with
+            its defaults (the temporal prior included).
         max_iterations: IK steps at most per frame (cold starts get twice as many).
         tolerance: stop when the largest joint step is below this (rad).
         config_limit_gain: pink's ``ConfigurationLimit`` gain in (0, 1]: the fraction of the
@@ -83,7 +84,7 @@ class PinkSolver(Solver):
         sigma_orientation_deg: float = 3.0,
         sigma_yaw_deg: float = 30.0,
         sigma_roll_deg: float = 60.0,
-        sigma_motion_deg: float | None = None,
+        sigma_motion_deg: float | None = DEFAULT_SIGMA_MOTION_DEG,
         regularization: float = 1e-6,
         max_iterations: int = 30,
         tolerance: float = 1e-7,

@@ -100,8 +100,6 @@ import dataclasses
 import datetime as _dt
 import json
 import math
-import os
-import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -114,8 +112,8 @@ if __package__ in (None, ""):  # run as a script: make the repository importable
 
 from scipy.interpolate import PchipInterpolator  # noqa: E402
 
+from benchmarks.meta import load_average, machine_info, machine_line, versions_line  # noqa: E402
 from benchmarks.peers.kdl import KDLPeer, kdl_available  # noqa: E402
-from benchmarks.speed import load_average, machine_info  # noqa: E402
 from coupled_ik import synth  # noqa: E402
 from coupled_ik.compare import JOINT_TYPES, RunResult, Scenario, compare, joint_type  # noqa: E402
 from coupled_ik.ik import AnalyticFingerSolver, CoupledSolver, Coupling, DLSSolver  # noqa: E402
@@ -779,11 +777,10 @@ def write_report(
     w(f"Command: `{meta['command']}` ({meta['size']} size), {meta['date']}.\n\n")
     m = meta["machine"]
     w(
-        f"Machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, {m['platform']}; "
-        f"code: {meta['source']}. Load average before {meta['load_before']}, after "
+        machine_line(m) + f". Load average before {meta['load_before']}, after "
         f"{meta['load_after']}. Run time {meta['elapsed_s']:.0f} s.\n\n"
     )
-    w("Versions: " + ", ".join(f"{k} {v}" for k, v in m["versions"].items() if v) + ".\n\n")
+    w(versions_line(m) + "\n\n")
     s = meta["session"]
     w(
         f"Session (the protocol is the docstring of `benchmarks/accuracy.py`): "
@@ -1011,29 +1008,6 @@ def write_report(
     path.write_text("".join(out))
 
 
-def source_state() -> str:
-    """Which code ran: the git commit and whether the package had uncommitted changes (the
-    work tree is shared), or ``$COUPLED_IK_SOURCE`` (e.g. for a clean export of a commit)."""
-    if os.environ.get("COUPLED_IK_SOURCE"):
-        return os.environ["COUPLED_IK_SOURCE"]
-    root = Path(__file__).resolve().parents[1]
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--", "coupled_ik", "benchmarks"],
-            cwd=root,
-            capture_output=True,
-            text=True,
-        ).stdout.strip()
-    except OSError:
-        return "unknown"
-    if not commit:
-        return "unknown (not a git checkout)"
-    return f"git {commit}" + (", with uncommitted changes" if dirty else ", clean")
-
-
 # -- entry point --------------------------------------------------------------------------------
 def run(argv: list[str] | None = None) -> dict:
     from tqdm import tqdm
@@ -1143,7 +1117,6 @@ def run(argv: list[str] | None = None) -> dict:
         "sizes": {k: list(v) if isinstance(v, tuple) else v for k, v in size.items()},
         "date": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "machine": machine_info(),
-        "source": source_state(),
         "load_before": load_before,
         "load_after": load_average(),
         "elapsed_s": elapsed,

@@ -35,9 +35,6 @@ import argparse
 import datetime as _dt
 import json
 import math
-import os
-import platform
-import subprocess
 import sys
 import time
 import warnings
@@ -49,6 +46,7 @@ import numpy as np
 if __package__ in (None, ""):  # run as a script: make the repository importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchmarks.meta import machine_info, machine_line  # noqa: E402
 from coupled_ik import synth  # noqa: E402
 from coupled_ik.calibration.alignment import estimate_alignment, pairs_from_frames  # noqa: E402
 from coupled_ik.calibration.sensors import (  # noqa: E402
@@ -457,36 +455,8 @@ SIZES = {
 }
 
 
-def _git() -> str:
-    """The commit, and the files that differ from it (the work tree is shared)."""
-
-    def git(*args: str) -> str:
-        return subprocess.run(
-            ["git", *args], cwd=ROOT, capture_output=True, text=True, check=True
-        ).stdout
-
-    try:
-        head = git("rev-parse", "--short", "HEAD").strip()
-        status = git("status", "--porcelain", "--", "coupled_ik").splitlines()
-        dirty = [line[3:] for line in status if line.strip()]
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return head + (f" with uncommitted changes to {', '.join(dirty)}" if dirty else "")
-
-
 def _machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return (
-        f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-        f"{platform.platform()}; git {_git()}"
-    )
+    return machine_line(machine_info(with_kdl=False)).removeprefix("Machine: ")
 
 
 def _table(rows: list[dict], columns: list[str]) -> str:

@@ -35,13 +35,10 @@ frame, and the load average is recorded before and after.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import datetime as _dt
-import importlib.metadata
 import json
 import math
 import os
-import platform
 import subprocess
 import sys
 import time
@@ -53,6 +50,7 @@ import numpy as np
 if __package__ in (None, ""):  # run as a script: make the repository importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchmarks.meta import load_average, machine_info, machine_line, versions_line  # noqa: E402
 from benchmarks.peers.kdl import KDLPeer, kdl_available  # noqa: E402
 from benchmarks.peers.pink_peer import PinkSolver, pink_available  # noqa: E402
 from benchmarks.scenarios import random_postures, stream_postures  # noqa: E402
@@ -110,59 +108,6 @@ def variants(hand: HandModel, with_kdl: bool, with_pink: bool) -> dict[str, Call
     if with_pink:
         v["pink"] = PinkSolver
     return v
-
-
-# -- machine and versions -----------------------------------------------------------------------
-def machine_info() -> dict:
-    cpu = platform.processor() or "unknown"
-    with contextlib.suppress(OSError):
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    versions = {}
-    for pkg in ("numpy", "pin", "placo", "proxsuite", "qpsolvers", "pin-pink", "scipy"):
-        try:
-            versions[pkg] = importlib.metadata.version(pkg)
-        except importlib.metadata.PackageNotFoundError:
-            versions[pkg] = None
-    ok, kdl = kdl_available()
-    versions["kdl (worker)"] = kdl if ok else f"missing: {kdl}"
-    commit = None
-    with contextlib.suppress(OSError, subprocess.CalledProcessError):
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            capture_output=True,
-            text=True,
-            check=True,
-            cwd=Path(__file__).resolve().parents[1],
-        ).stdout.strip()
-    dirty = None
-    with contextlib.suppress(OSError, subprocess.CalledProcessError):
-        status = subprocess.run(
-            ["git", "status", "--porcelain", "--", "coupled_ik", "benchmarks/peers"],
-            capture_output=True,
-            text=True,
-            check=True,
-            cwd=Path(__file__).resolve().parents[1],
-        ).stdout
-        dirty = [line[3:] for line in status.splitlines() if "M" in line[:2]]
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "uncommitted": dirty,
-        "python": platform.python_version(),
-        "platform": platform.platform(),
-        "versions": versions,
-        "git_commit": commit,
-    }
-
-
-def load_average() -> list[float] | None:
-    try:
-        return [round(x, 2) for x in os.getloadavg()]
-    except OSError:
-        return None
 
 
 # -- the parts ----------------------------------------------------------------------------------
@@ -615,21 +560,10 @@ def write_report(
     w(f"Command: `{meta['command']}` ({meta['size']} size), {meta['date']}.\n\n")
     m = meta["machine"]
     w(
-        f"Machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, {m['platform']}; "
-        f"git {m['git_commit']}"
-        + (
-            f" (uncommitted changes in {', '.join(m['uncommitted'])})"
-            if m.get("uncommitted")
-            else ""
-        )
-        + f". Load average (1, 5, 15 min) before {meta['load_before']}, "
+        machine_line(m) + f". Load average (1, 5, 15 min) before {meta['load_before']}, "
         f"after {meta['load_after']}. Run time {meta['elapsed_s']:.0f} s.\n\n"
     )
-    w(
-        "Versions: "
-        + ", ".join(f"{k} {v}" for k, v in m["versions"].items() if v is not None)
-        + ".\n\n"
-    )
+    w(versions_line(m) + "\n\n")
     w(
         f"The machine is shared with other engineers running tests: every per-frame time is "
         f"the median over {meta['repeats']} runs of that frame, and tables report the median "

@@ -31,13 +31,9 @@ shared: the load average is recorded before and after.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import datetime as _dt
-import importlib.metadata
 import json
 import math
-import os
-import platform
 import resource
 import shutil
 import socket
@@ -53,7 +49,7 @@ import numpy as np
 if __package__ in (None, ""):  # run as a script: make the repository importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.speed import load_average  # noqa: E402
+from benchmarks.meta import load_average, machine_info, machine_line  # noqa: E402
 from coupled_ik.drivers.network import decode_hand_datagram, encode_glove_datagram  # noqa: E402
 from coupled_ik.drivers.protocol import DEFAULT_CHANNEL_MAP, channel_joint_name  # noqa: E402
 
@@ -77,49 +73,6 @@ KEEPS_UP_P99_S = 0.025
 
 
 # -- machine ---------------------------------------------------------------------------------
-def machine_info() -> dict:
-    cpu = platform.processor() or "unknown"
-    with contextlib.suppress(OSError):
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    versions = {}
-    for pkg in ("numpy", "pin", "placo", "pyserial"):
-        try:
-            versions[pkg] = importlib.metadata.version(pkg)
-        except importlib.metadata.PackageNotFoundError:
-            versions[pkg] = None
-    commit = None
-    with contextlib.suppress(OSError, subprocess.CalledProcessError):
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            capture_output=True,
-            text=True,
-            check=True,
-            cwd=ROOT,
-        ).stdout.strip()
-    dirty = []
-    with contextlib.suppress(OSError, subprocess.CalledProcessError):
-        status = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True,
-            text=True,
-            check=True,
-            cwd=ROOT,
-        ).stdout
-        dirty = [line[3:] for line in status.splitlines() if line.strip()]
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "python": platform.python_version(),
-        "platform": platform.platform(),
-        "versions": versions,
-        "git_commit": commit,
-        "modified_files": dirty,
-    }
-
-
 # -- the parts -------------------------------------------------------------------------------
 def build_emulator(build: Path) -> Path:
     if shutil.which("make") is None or shutil.which("gcc") is None:
@@ -394,15 +347,7 @@ def write_results(out: Path, meta: dict, rows: list[dict]) -> None:
         "",
         f"Command: `{meta['command']}`, {meta['date']}.",
         "",
-        f"Machine: {meta['machine']['cpu']}, {meta['machine']['cores']} cores, Python "
-        f"{meta['machine']['python']}, {meta['machine']['platform']}; git "
-        f"{meta['machine']['git_commit']}"
-        + (
-            f" (with uncommitted changes to {', '.join(meta['machine']['modified_files'])})"
-            if meta["machine"]["modified_files"]
-            else ""
-        )
-        + f". Load average (1, 5, 15 min) before "
+        machine_line(meta["machine"]) + f". Load average (1, 5, 15 min) before "
         f"{meta['load_before']}, after {meta['load_after']}. Run time {meta['run_time_s']:.0f} s.",
         "",
         "`coupled-ik stream` (CoupledSolver, defaults) reading the firmware emulator on a "

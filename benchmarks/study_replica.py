@@ -102,11 +102,12 @@ import numpy as np
 if __package__ in (None, ""):  # run as a script: make the repository importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchmarks.meta import machine_line, versions_line  # noqa: E402
 from benchmarks.peers.kdl import KDLPeer, kdl_available  # noqa: E402
 from coupled_ik import synth  # noqa: E402
 from coupled_ik.compare import Scenario, SolverRunner, compare  # noqa: E402
 from coupled_ik.ik import CoupledSolver, DLSSolver  # noqa: E402
-from coupled_ik.ik.coupled import DEFAULT_COUPLING  # noqa: E402
+from coupled_ik.ik.coupled import DEFAULT_COUPLING, DEFAULT_SIGMA_MOTION_DEG  # noqa: E402
 from coupled_ik.ik.regression import (  # noqa: E402
     RegressionCalibration,
     RegressionSolver,
@@ -905,22 +906,11 @@ def write_report(path: Path, meta: dict, data: dict, figs: Sequence[Path]) -> No
     )
     m = meta["machine"]
     w.append(
-        f"Machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, {m['platform']}; git "
-        f"{m['git_commit']}. Load average before {meta['load_before']}, after "
+        machine_line(m) + f". Load average before {meta['load_before']}, after "
         f"{meta['load_after']}. Run time {meta['elapsed_s']:.0f} s.\n\n"
     )
-    w.append(
-        "Versions: "
-        + ", ".join(f"{k} {v}" for k, v in m["versions"].items() if v is not None)
-        + ".\n\n"
-    )
+    w.append(versions_line(m) + "\n\n")
     w.append(f"CoupledSolver defaults: `{meta['solver_defaults']['coupled']}` (not tuned here).")
-    if meta.get("git_dirty"):
-        w.append(
-            " Files modified in the shared work tree at run time (not in the commit above): "
-            + ", ".join(f"`{f}`" for f in meta["git_dirty"])
-            + "."
-        )
     w.append("\n\n")
     w.append(
         "Protocol and error model: see the docstring of `benchmarks/study_replica.py` (summary "
@@ -1004,23 +994,6 @@ def _jsonable(x):
     return x
 
 
-def _git_dirty() -> list[str]:
-    """Tracked files modified in the work tree when the benchmark ran (shared work tree)."""
-    import subprocess
-
-    try:
-        out = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True,
-            text=True,
-            check=True,
-            cwd=Path(__file__).resolve().parents[1],
-        ).stdout
-    except (OSError, subprocess.CalledProcessError):
-        return []
-    return [line[3:] for line in out.splitlines() if line.strip()]
-
-
 def run(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="3 participants, 1 repetition")
@@ -1057,7 +1030,7 @@ def run(argv: list[str] | None = None) -> dict:
     stem = {"full": "study_replica", "quick": "study_replica_quick"}.get(
         size_name, "study_replica_custom"
     )
-    from benchmarks.speed import load_average, machine_info
+    from benchmarks.meta import load_average, machine_info
 
     load_before = load_average()
     t0 = time.perf_counter()
@@ -1087,10 +1060,10 @@ def run(argv: list[str] | None = None) -> dict:
         "elapsed_s": elapsed,
         "error_model": dataclasses.asdict(em),
         "solver_defaults": {
-            "coupled": repr(DEFAULT_COUPLING),
+            "coupled": f"coupling={DEFAULT_COUPLING!r}, "
+            f"sigma_motion_deg={DEFAULT_SIGMA_MOTION_DEG:g}",
             "dls": "DLSSolver defaults (damping 0.01, limits clamp, 100 iterations, 1 restart)",
         },
-        "git_dirty": _git_dirty(),
         "paper": PAPER,
         "tuning": TUNING_RECORD,
         "notes": NOTES,

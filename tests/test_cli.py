@@ -132,6 +132,29 @@ def test_coupling_options_build_the_default_prior():
     assert c.coupling.robust == "huber" and c.coupling.scale == 1.0
 
 
+def test_motion_prior_options(tmp_path):
+    import argparse
+    import math
+
+    from coupled_ik.commands.common import add_solver_arguments, make_solver
+    from coupled_ik.errors import CoupledIKError
+    from coupled_ik.ik import DEFAULT_SIGMA_MOTION_DEG
+    from coupled_ik.models.hand import HandModel
+
+    p = argparse.ArgumentParser()
+    add_solver_arguments(p)
+    hand = HandModel.default()
+    w = make_solver(p.parse_args([]), hand).w_motion
+    assert w == pytest.approx(1.0 / math.radians(DEFAULT_SIGMA_MOTION_DEG) ** 2)
+    w = make_solver(p.parse_args(["--sigma-motion-deg", "20"]), hand).w_motion
+    assert w == pytest.approx(1.0 / math.radians(20.0) ** 2)
+    assert make_solver(p.parse_args(["--no-motion-prior"]), hand).w_motion is None
+    with pytest.raises(CoupledIKError, match="exclude each other"):
+        make_solver(p.parse_args(["--no-motion-prior", "--sigma-motion-deg", "5"]), hand)
+    with pytest.raises(CoupledIKError, match="sigma_motion_deg must be > 0"):
+        make_solver(p.parse_args(["--sigma-motion-deg", "0"]), hand)
+
+
 @pytest.mark.parametrize(
     "content, message",
     [

@@ -120,6 +120,18 @@ def add_solver_arguments(p: argparse.ArgumentParser, default: str = "coupled") -
         help="fingertip flexion-angle uncertainty, degrees (default 3)",
     )
     g.add_argument(
+        "--sigma-motion-deg",
+        type=float,
+        metavar="DEG",
+        help="temporal prior towards the previous frame, degrees per frame (default 7; tuned "
+        "at 33-100 frames/s: raise it for sparser frames)",
+    )
+    g.add_argument(
+        "--no-motion-prior",
+        action="store_true",
+        help="turn the temporal prior off (pure warm starts)",
+    )
+    g.add_argument(
         "--regression",
         type=Path,
         metavar="FILE",
@@ -192,6 +204,12 @@ def make_solver(args: argparse.Namespace, hand, name: str | None = None):
             kw["sigma_position_mm"] = args.sigma_position_mm
         if args.sigma_orientation_deg is not None:
             kw["sigma_orientation_deg"] = args.sigma_orientation_deg
+        if getattr(args, "no_motion_prior", False):
+            if getattr(args, "sigma_motion_deg", None) is not None:
+                raise CoupledIKError("--sigma-motion-deg and --no-motion-prior exclude each other")
+            kw["sigma_motion_deg"] = None
+        elif getattr(args, "sigma_motion_deg", None) is not None:
+            kw["sigma_motion_deg"] = args.sigma_motion_deg
         return CoupledSolver(hand, coupling, **kw)
     if name == "dls":
         return DLSSolver(hand)

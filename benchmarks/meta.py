@@ -1,0 +1,103 @@
+"""What every benchmark report records about its run: the machine, the versions, the code.
+
+One place for all benchmarks, so that their reports say the same things the same way.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.metadata
+import os
+import platform
+import subprocess
+from collections.abc import Sequence
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+PACKAGES = ("numpy", "pin", "placo", "proxsuite", "qpsolvers", "pin-pink", "scipy", "pyserial")
+"""The Python packages whose versions a report lists (None where not installed)."""
+
+SOURCE_ENV = "COUPLED_IK_SOURCE"
+"""Environment variable that names the code when it is not a git checkout (e.g. a clean
+export of a commit: ``COUPLED_IK_SOURCE="git abc1234 (a clean export of the commit)"``)."""
+
+
+def load_average() -> list[float] | None:
+    """The 1, 5 and 15 minute load averages (None where the OS has none)."""
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        return None
+
+
+def cpu_name() -> str:
+    """The CPU's model name from /proc/cpuinfo, else what ``platform`` knows."""
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    return platform.processor() or platform.machine() or "unknown"
+
+
+def source_state(paths: Sequence[str] = ("coupled_ik", "benchmarks")) -> str:
+    """Which code ran: ``$COUPLED_IK_SOURCE`` if set, else the git commit and the files under
+    ``paths`` that differ from it (the work tree may be shared), e.g. ``git abc1234, clean``."""
+    if os.environ.get(SOURCE_ENV):
+        return os.environ[SOURCE_ENV]
+
+    def git(*args: str) -> str:
+        return subprocess.run(
+            ["git", *args], cwd=ROOT, capture_output=True, text=True, check=True
+        ).stdout
+
+    try:
+        commit = git("rev-parse", "--short", "HEAD").strip()
+        status = git("status", "--porcelain", "--untracked-files=no", "--", *paths)
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown (not a git checkout)"
+    dirty = [line[3:] for line in status.splitlines() if line.strip()]
+    if dirty:
+        return f"git {commit}, with uncommitted changes to {', '.join(dirty)}"
+    return f"git {commit}, clean"
+
+
+def package_versions(packages: Sequence[str] = PACKAGES) -> dict[str, str | None]:
+    versions: dict[str, str | None] = {}
+    for pkg in packages:
+        try:
+            versions[pkg] = importlib.metadata.version(pkg)
+        except importlib.metadata.PackageNotFoundError:
+            versions[pkg] = None
+    return versions
+
+
+def machine_info(with_kdl: bool = True) -> dict:
+    """The machine, the versions (and real KDL's, from its worker Python) and the code."""
+    versions = package_versions()
+    if with_kdl:
+        from benchmarks.peers.kdl import kdl_available
+
+        ok, kdl = kdl_available()
+        versions["kdl (worker)"] = kdl if ok else f"missing: {kdl}"
+    return {
+        "cpu": cpu_name(),
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "versions": versions,
+        "source": source_state(),
+    }
+
+
+def machine_line(m: dict) -> str:
+    """The report's machine sentence from :func:`machine_info`, without a final period."""
+    return (
+        f"Machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, {m['platform']}; "
+        f"code: {m['source']}"
+    )
+
+
+def versions_line(m: dict) -> str:
+    """The report's versions sentence from :func:`machine_info`, with a final period."""
+    return "Versions: " + ", ".join(f"{k} {v}" for k, v in m["versions"].items() if v) + "."

@@ -1,0 +1,35 @@
+"""What the benchmark reports record about their run (benchmarks/meta.py)."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks import meta  # noqa: E402
+
+
+def test_source_names_the_commit_or_the_environment(monkeypatch):
+    monkeypatch.delenv(meta.SOURCE_ENV, raising=False)
+    if shutil.which("git") is None or not (meta.ROOT / ".git").exists():
+        pytest.skip("needs git and a git checkout (a clean clone has both)")
+    state = meta.source_state()
+    assert re.fullmatch(r"git [0-9a-f]{7,}, (clean|with uncommitted changes to .+)", state)
+    monkeypatch.setenv(meta.SOURCE_ENV, "git abc1234 (a clean export of the commit)")
+    assert meta.source_state() == "git abc1234 (a clean export of the commit)"
+
+
+def test_machine_info_and_its_report_lines(monkeypatch):
+    monkeypatch.setenv(meta.SOURCE_ENV, "an export")
+    m = meta.machine_info(with_kdl=False)
+    assert m["cores"] >= 1 and m["versions"]["placo"] and m["versions"]["numpy"]
+    assert "kdl (worker)" not in m["versions"]
+    line = meta.machine_line(m)
+    assert line.startswith("Machine: ") and line.endswith("code: an export")
+    assert meta.versions_line(m).startswith("Versions: numpy ") and "placo" in meta.versions_line(m)
+    assert len(meta.load_average() or [0, 0, 0]) == 3

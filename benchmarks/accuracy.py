@@ -48,8 +48,8 @@ Protocol
    cover them; here the only error source is sensor noise, so the differences between
    methods are the estimators' own.
 4. **Methods**: ``coupled`` (CoupledSolver, defaults), ``coupled_gaussian`` and
-   ``coupled_cauchy`` (the Gaussian and a robust Cauchy coupling prior, :data:`MAIN_COUPLINGS`;
-   the one that is the default is the same as ``coupled``), ``coupled_nocoupling`` (coupling
+   ``coupled_cauchy`` (earlier defaults: the Gaussian and a robust Cauchy coupling prior,
+   :data:`MAIN_COUPLINGS`), ``coupled_nocoupling`` (coupling
    off), ``coupled_nomotion`` (temporal prior off: the default before the motion sweep),
    ``coupled_noprior`` (both off: exact on exact targets), ``dls`` (DLSSolver, the KDL-style
    baseline of the paper: 6-D damped least squares, no coupling), real Orocos KDL via
@@ -155,9 +155,9 @@ MAIN_COUPLINGS = {
     "coupled_gaussian": Coupling(ratio=2 / 3, sigma_deg=30.0, robust=None),
     "coupled_cauchy": Coupling(ratio=2 / 3, sigma_deg=10.0, robust="cauchy", scale=0.5),
 }
-"""The coupling priors of the main tables next to the default (``coupled``): the Gaussian
-prior that was the default until the robust priors were swept (sigma 30 deg), and the Cauchy
-prior the sweep picked (the default since; ``coupled_cauchy`` is then ``coupled``)."""
+"""The coupling priors of the main tables next to the default (``coupled``, Cauchy, sigma 15
+deg): the Gaussian prior that was the default until the robust priors were swept (sigma 30
+deg), and the Cauchy prior the sweep picked before the temporal prior (sigma 10 deg)."""
 
 SIZES = {
     "full": {

@@ -142,7 +142,7 @@ def test_stream_into_an_isolated_dip_bend(right_hand):
 
 @pytest.mark.parametrize("noise_mm, noise_deg, default_bound", [(0.5, 1.0, 0.85), (2.0, 4.0, 1.0)])
 def test_a_coupled_grasp_under_noise_still_benefits(right_hand, noise_mm, noise_deg, default_bound):
-    # the default's narrow core (knee 5 deg) rejects more of the prior the noisier the data:
+    # the default's narrow core (knee 7.5 deg) rejects more of the prior the noisier the data:
     # at heavy noise it still helps, less than the wider Cauchy and Huber priors
     motion = synth.power_grasp(right_hand, n_grasps=2, seed=3)
     q_true = motion.q[::4]

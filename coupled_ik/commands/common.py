@@ -92,7 +92,7 @@ def add_solver_arguments(p: argparse.ArgumentParser, default: str = "coupled") -
         "--coupling-sigma",
         type=float,
         metavar="DEG",
-        help="softness of the coupling near the ratio line, degrees (default 10)",
+        help="softness of the coupling near the ratio line, degrees (default 15)",
     )
     g.add_argument(
         "--coupling-robust",

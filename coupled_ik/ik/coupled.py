@@ -71,7 +71,7 @@ class Coupling:
     weight is set from the residual at the current posture (:meth:`irls_weight`).
 
     The field defaults are CoupledSolver's default prior, :data:`DEFAULT_COUPLING` (Cauchy,
-    sigma 10 deg, scale 0.5), so that ``Coupling(ratio=0.7)`` changes only the ratio; pass
+    sigma 15 deg, scale 0.5), so that ``Coupling(ratio=0.7)`` changes only the ratio; pass
     ``robust=None`` for a Gaussian prior (``Coupling(sigma_deg=30, robust=None)``, the default
     before the robust prior).
 
@@ -85,7 +85,7 @@ class Coupling:
     """
 
     ratio: float | Mapping[str, float] = 2.0 / 3.0
-    sigma_deg: float = 10.0
+    sigma_deg: float = 15.0
     robust: str | None = "cauchy"
     scale: float = 0.5
 
@@ -159,10 +159,13 @@ move less per frame, so the same value is relatively looser at 100 Hz. ``None`` 
 (pure warm starts, as for exact targets, where any prior is a bias)."""
 
 DEFAULT_COUPLING = Coupling()
-"""CoupledSolver's default coupling: a Cauchy prior, sigma 10 deg near the ratio line, knee at
-5 deg. Chosen by the selection rule of ``benchmarks/accuracy.py`` at realistic sensor noise
-(0.5 deg) and over the plausible range (0.25-1 deg) among the Gaussian priors (sigma 5-80 deg)
-and the robust ones (``benchmarks/results/accuracy.md``): ``Coupling()``'s field defaults."""
+"""CoupledSolver's default coupling: a Cauchy prior, sigma 15 deg near the ratio line, knee at
+7.5 deg: ``Coupling()``'s field defaults. Chosen by the selection rule of
+``benchmarks/accuracy.py`` at realistic sensor noise (0.5 deg) among the Gaussian priors (sigma
+5-80 deg) and the robust ones, with the default temporal prior on; on the scores averaged over
+the plausible range (0.25-1 deg) it has the best pooled error and is eligible, the rule's pick
+there (``cauchy 10 c0.25``) differing by 0.03 deg (``benchmarks/results/accuracy.md``). Before
+the temporal prior the rule picked sigma 10 deg (scale 0.5)."""
 
 
 def digit_urdf(urdf: str, digit: str) -> str:

@@ -180,20 +180,31 @@ class ErrorModel:
 
     def scaled(self, factor: float) -> ErrorModel:
         """Every error magnitude times ``factor`` (tremor, posture and fist unchanged)."""
-        keys = (
-            "segment_sd_mm",
-            "mcp_origin_sd_mm",
-            "sensor_offset_sd_deg",
-            "sensor_gain_sd",
-            "sensor_noise_deg",
-            "jig_joint_sd_deg",
-            "slip_translation_sd_mm",
-            "slip_rotation_sd_deg",
-            "slip_pitch_sd_deg",
-            "mount_pitch_sd_deg",
-            "mount_shift_sd_mm",
-        )
-        return dataclasses.replace(self, **{k: getattr(self, k) * factor for k in keys})
+        return dataclasses.replace(self, **{k: getattr(self, k) * factor for k in ERROR_SOURCES})
+
+    def only(self, sources: Sequence[str]) -> ErrorModel:
+        """The error sources named kept, every other one (of :data:`ERROR_SOURCES`) zero."""
+        unknown = set(sources) - set(ERROR_SOURCES)
+        if unknown:
+            raise ValueError(f"unknown error sources: {', '.join(sorted(unknown))}")
+        return dataclasses.replace(self, **{k: 0.0 for k in ERROR_SOURCES if k not in sources})
+
+
+ERROR_SOURCES = (
+    "segment_sd_mm",
+    "mcp_origin_sd_mm",
+    "sensor_offset_sd_deg",
+    "sensor_gain_sd",
+    "sensor_noise_deg",
+    "jig_joint_sd_deg",
+    "slip_translation_sd_mm",
+    "slip_rotation_sd_deg",
+    "slip_pitch_sd_deg",
+    "mount_pitch_sd_deg",
+    "mount_shift_sd_mm",
+)
+"""The error magnitudes of :class:`ErrorModel` (tremor, posture execution and the fist are the
+participant's behaviour, not errors)."""
 
 
 ERROR_MODEL_NOTES = {
@@ -1005,6 +1016,14 @@ def run(argv: list[str] | None = None) -> dict:
     )
     parser.add_argument("--methods", default=None, help="comma-separated subset of the methods")
     parser.add_argument("--error-scale", type=float, default=1.0, help="scale every error")
+    parser.add_argument(
+        "--only",
+        action="append",
+        choices=ERROR_SOURCES,
+        metavar="SOURCE",
+        help="keep only this error source (repeatable; the others are 0): one of "
+        + ", ".join(ERROR_SOURCES),
+    )
     parser.add_argument("--no-kdl", action="store_true", help="leave out real KDL")
     parser.add_argument("--no-figures", action="store_true")
     parser.add_argument("--no-progress", action="store_true")
@@ -1025,11 +1044,19 @@ def run(argv: list[str] | None = None) -> dict:
         if unknown:
             parser.error(f"unknown methods: {', '.join(sorted(unknown))}")
     em = ErrorModel().scaled(args.error_scale)
+    if args.only:
+        em = em.only(args.only)
+    if args.only or args.error_scale != 1.0:
+        size_name = "custom"  # not the report of the study's error model
     out_dir = args.out or RESULTS
     out_dir.mkdir(parents=True, exist_ok=True)
     stem = {"full": "study_replica", "quick": "study_replica_quick"}.get(
         size_name, "study_replica_custom"
     )
+    if args.only:
+        stem = "study_replica_only_" + "_".join(
+            k.removesuffix("_deg").removesuffix("_mm") for k in args.only
+        )
     from benchmarks.meta import load_average, machine_info
 
     load_before = load_average()

@@ -137,3 +137,22 @@ def test_participants_and_sessions_are_reproducible(glove):
     g, g_true = a.hand.profile.digits["index"], a.true_hand.profile.digits["index"]
     d = np.array([g.proximal - g_true.proximal, g.middle - g_true.middle, g.distal - g_true.distal])
     assert 0 < np.abs(d).max() < 0.015
+
+
+def test_one_error_source_alone(tmp_path):
+    em = sr.ErrorModel().only(["slip_pitch_sd_deg", "sensor_noise_deg"])
+    assert em.slip_pitch_sd_deg == 10.0 and em.sensor_noise_deg == 0.3
+    assert all(
+        getattr(em, k) == 0.0 for k in sr.ERROR_SOURCES if not k.startswith(("slip_p", "sensor_n"))
+    )
+    assert em.tremor_deg == sr.ErrorModel().tremor_deg  # behaviour, not an error: kept
+    with pytest.raises(ValueError, match="unknown error sources: nope"):
+        sr.ErrorModel().only(["nope"])
+    argv = ["--participants", "1", "--repetitions", "1", "--frames", "2", "--lead", "2"]
+    argv += ["--methods", "coupled,dls", "--no-figures", "--no-progress", "--out", str(tmp_path)]
+    data = sr.run([*argv, "--only", "slip_pitch_sd_deg"])
+    assert data["meta"]["error_model"]["slip_pitch_sd_deg"] == 10.0
+    assert data["meta"]["error_model"]["segment_sd_mm"] == 0.0
+    # a report of another error model than the study's never takes the study's file names
+    assert (tmp_path / "study_replica_only_slip_pitch_sd.md").exists()
+    assert not (tmp_path / "study_replica.md").exists()

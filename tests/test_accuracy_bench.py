@@ -219,3 +219,19 @@ def test_the_temporal_prior_does_not_hold_the_thumb_on_its_mirrored_branch():
     assert err.max() < 20.0 and tr.q[:, mcp].min() > -math.radians(1)
     exact = CoupledSolver(hand, sigma_motion_deg=None).solve_trajectory(targets, q0=q_true[0])
     assert np.degrees(np.abs(exact.q[:, thumb] - q_true[:, thumb])).max() < 0.5
+
+
+def test_the_qp_backend_leaves_the_mirrored_branch_too():
+    # QPSolver, CoupledSolver's cross-check backend, runs the same branch check
+    from coupled_ik.ik.qp import QPSolver
+
+    hand = HandModel.default()
+    session = accuracy.build_session(hand, dict(accuracy.SIZES["full"]), 0)
+    q_true = session.motion.q[4400:4700:3]
+    targets = {"thumb": np.array([hand.fingertip_frames(q)["thumb"] for q in q_true])}
+    mcp = hand.joint_names.index("thumb_middle_joint")
+    qp = QPSolver(hand).solve_trajectory(targets, q0=q_true[0])
+    placo = CoupledSolver(hand).solve_trajectory(targets, q0=q_true[0])
+    assert qp.q[:, mcp].min() > -math.radians(1)
+    thumb = [i for i, n in enumerate(hand.joint_names) if n.startswith("thumb")]
+    assert np.degrees(np.abs(qp.q[:, thumb] - placo.q[:, thumb])).max() < 1.0

@@ -242,6 +242,14 @@ class QPSolver(Solver):
         self._eye = np.eye(n)
         self._seed = seed_configuration(hand)
         self._analytic = AnalyticFingerSolver(hand) if hand.profile is not None else None
+        # As CoupledSolver: digits whose middle joint may go negative (the thumb's MCP) can be
+        # left on the mirrored branch by a warm start (see CoupledSolver._unmirror).
+        lower = dict(zip(hand.joint_names, hand.lower))
+        self._mirror_joints = {
+            d: index(naming.hand_joint(d, "middle"))
+            for d in DIGITS
+            if lower[naming.hand_joint(d, "middle")] < 0.0
+        }
 
     # -- the QP of one step ----------------------------------------------------------------
     def build(
@@ -450,6 +458,30 @@ class QPSolver(Solver):
             q = q_new
         return q, n, False
 
+    def _unmirror(
+        self, targets: dict[str, np.ndarray], q: np.ndarray, done: bool
+    ) -> tuple[np.ndarray, int, bool]:
+        """CoupledSolver's branch check: digits left on the mirrored branch (middle joint
+        negative) are re-seeded from the closed form and iterated without the motion prior;
+        the result with the lower cost on the data (no prior) is kept. Returns the joint
+        angles, the extra steps and the convergence flag."""
+        if self._analytic is None:
+            return q, 0, done
+        mirrored = [d for d, i in self._mirror_joints.items() if d in targets and q[i] < 0.0]
+        if not mirrored:
+            return q, 0, done
+        seed = q.copy()
+        for d in mirrored:
+            seed[self._digit_index[d]] = self._analytic.solve_digit(d, targets[d])[0][0]
+        q2, n, done2 = self._iterate(targets, seed, None, True, self.max_iterations)
+        if self._data_cost(targets, q2) < self._data_cost(targets, q):
+            return q2, n, done2
+        return q, n, done
+
+    def _data_cost(self, targets: dict[str, np.ndarray], q: np.ndarray) -> float:
+        _, b, w, labels = self._residuals(targets, q, None, True, jacobians=False)
+        return self._map_cost(b, w, labels)
+
     # -- solving ---------------------------------------------------------------------------
     def solve(
         self, targets: Targets, q0: Mapping[str, float] | np.ndarray | None = None
@@ -481,6 +513,8 @@ class QPSolver(Solver):
             q = self.hand.clip(self.hand.vector(q0).astype(float))
             prior = q.copy() if self.w_motion else None
             q, n, done = self._iterate(targets, q, prior, True, self.max_iterations, history)
+            q, n2, done = self._unmirror(targets, q, done)
+            n += n2
         iterations += n
 
         pos, rot, lim = self._quality(q, targets)

@@ -153,6 +153,11 @@ def test_motion_prior_options(tmp_path):
         make_solver(p.parse_args(["--no-motion-prior", "--sigma-motion-deg", "5"]), hand)
     with pytest.raises(CoupledIKError, match="sigma_motion_deg must be > 0"):
         make_solver(p.parse_args(["--sigma-motion-deg", "0"]), hand)
+    assert make_solver(p.parse_args([]), hand)._pos_knee == pytest.approx(1.345e-3)
+    assert make_solver(p.parse_args(["--position-huber", "none"]), hand)._pos_knee is None
+    assert make_solver(p.parse_args(["--position-huber", "2"]), hand)._pos_knee == 2e-3
+    with pytest.raises(CoupledIKError, match="expected a number or none, got 'x'"):
+        make_solver(p.parse_args(["--position-huber", "x"]), hand)
 
 
 @pytest.mark.parametrize(

@@ -42,7 +42,8 @@ from coupled_ik.models.naming import DIGITS
 
 INSTALL_HINT = "pink is the PyPI package pin-pink: pip install pin-pink (the bench extra)"
 DEFAULT_COUPLING = Coupling(sigma_deg=30.0, robust=None)
-"""The Gaussian coupling (sigma 30 deg): pink's coupling task has no robust (IRLS) variant."""
+"""The Gaussian coupling (sigma 30 deg): pink's coupling task has no robust (IRLS) variant, nor
+has its FrameTask CoupledSolver's Huber loss on the fingertip position."""
 _DEG = math.pi / 180.0
 
 

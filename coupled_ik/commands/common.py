@@ -127,6 +127,12 @@ def add_solver_arguments(p: argparse.ArgumentParser, default: str = "coupled") -
         "at 33-100 frames/s: raise it for sparser frames)",
     )
     g.add_argument(
+        "--position-huber",
+        metavar="C",
+        help="Huber knee of the fingertip position residual in position sigmas (default "
+        "1.345), or none for a Gaussian",
+    )
+    g.add_argument(
         "--no-motion-prior",
         action="store_true",
         help="turn the temporal prior off (pure warm starts)",
@@ -204,6 +210,17 @@ def make_solver(args: argparse.Namespace, hand, name: str | None = None):
             kw["sigma_position_mm"] = args.sigma_position_mm
         if args.sigma_orientation_deg is not None:
             kw["sigma_orientation_deg"] = args.sigma_orientation_deg
+        huber = getattr(args, "position_huber", None)
+        if huber is not None:
+            if huber.strip().lower() == "none":
+                kw["position_huber"] = None
+            else:
+                try:
+                    kw["position_huber"] = float(huber)
+                except ValueError:
+                    raise CoupledIKError(
+                        f"--position-huber: expected a number or none, got {huber!r}"
+                    ) from None
         if getattr(args, "no_motion_prior", False):
             if getattr(args, "sigma_motion_deg", None) is not None:
                 raise CoupledIKError("--sigma-motion-deg and --no-motion-prior exclude each other")

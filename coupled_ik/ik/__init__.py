@@ -4,6 +4,7 @@ from coupled_ik.ik.analytic import AnalyticFingerSolver
 from coupled_ik.ik.base import Solution, Solver
 from coupled_ik.ik.coupled import (
     DEFAULT_COUPLING,
+    DEFAULT_POSITION_HUBER,
     DEFAULT_SIGMA_MOTION_DEG,
     CoupledSolver,
     Coupling,
@@ -12,6 +13,7 @@ from coupled_ik.ik.dls import DLSSolver
 
 __all__ = [
     "DEFAULT_COUPLING",
+    "DEFAULT_POSITION_HUBER",
     "DEFAULT_SIGMA_MOTION_DEG",
     "AnalyticFingerSolver",
     "CoupledSolver",

@@ -2,7 +2,7 @@
 
 Per frame it minimizes (iterated Gauss-Newton QP steps, PlaCo ``KinematicsSolver``)::
 
-    sum_f |p_f(q) - p_f*|^2 / sigma_pos^2                       fingertip positions
+    sum_f rho(|p_f(q) - p_f*| / sigma_pos)                      fingertip positions (Huber)
   + sum_f sum_axis (log(R_f*^T R_f(q))_axis)^2 / sigma_axis^2    orientations, per local axis
   + sum_f (q_dip - r_f q_pip)^2 / sigma_coupling^2              PIP-DIP coupling (GearTask)
   + |q - q_prev|^2 / sigma_motion^2                             temporal prior (JointsTask)
@@ -11,7 +11,11 @@ Per frame it minimizes (iterated Gauss-Newton QP steps, PlaCo ``KinematicsSolver
 
 With a robust coupling (``Coupling(robust="cauchy" | "huber")``) the coupling term is a
 heavy-tailed loss of the same residual, minimized by iteratively reweighted least squares: each
-finger's GearTask weight is set from its current residual before every QP step.
+finger's GearTask weight is set from its current residual before every QP step. The fingertip
+position term is a Huber loss (``rho(u) = u^2`` for ``u <= c``, ``2 c u - c^2`` beyond; ``c =
+position_huber``, 1.345 by default, the textbook constant), reweighted the same way: a fingertip
+that the hand cannot reach (glove slip, a mount that moved on the pad, a hand model off by a few
+mm) pulls less, and its orientation keeps its say.
 
 The orientation about the fingertip's flexion axis is trusted most, yaw less (the glove's split
 joint sits proximal of the MCP and cannot follow the finger's yaw) and roll about the finger's
@@ -158,6 +162,14 @@ at 33 frames/s; ``benchmarks/results/accuracy.md``). It is a per-frame quantity:
 move less per frame, so the same value is relatively looser at 100 Hz. ``None`` turns it off
 (pure warm starts, as for exact targets, where any prior is a bias)."""
 
+DEFAULT_POSITION_HUBER = 1.345
+"""CoupledSolver's default Huber knee of the fingertip position residual, in units of
+``sigma_position_mm``: the textbook constant (95 % efficiency under Gaussian errors), not tuned
+on any benchmark. Residuals up to 1.345 sigma (1.3 mm by default) count fully; beyond, the pull
+grows linearly instead of quadratically, so a fingertip the hand cannot reach does not trade
+away the measured orientation (measured in ``benchmarks/study_replica.py``; no change on the
+noise-only ``benchmarks/accuracy.py``, where fingertips are reachable)."""
+
 DEFAULT_COUPLING = Coupling()
 """CoupledSolver's default coupling: a Cauchy prior, sigma 15 deg near the ratio line, knee at
 7.5 deg: ``Coupling()``'s field defaults. Chosen by the selection rule of
@@ -239,6 +251,8 @@ class CoupledSolver(Solver):
         sigma_motion_deg: temporal prior (deg per frame) towards ``q0`` on warm starts (the
             previous frame's solution in a stream, the previous valid one after a gap); None
             turns it off. Default :data:`DEFAULT_SIGMA_MOTION_DEG`.
+        position_huber: the Huber knee of the fingertip position residual, in units of
+            ``sigma_position_mm`` (default :data:`DEFAULT_POSITION_HUBER`); None: Gaussian.
         regularization: weight of ``|q - q_rest|^2`` (1/rad^2), resolves what data leave free.
         max_iterations: QP steps at most per solve (cold starts get twice as many).
         tolerance: stop when the largest joint step is below this (rad).
@@ -257,6 +271,7 @@ class CoupledSolver(Solver):
         sigma_yaw_deg: float = 30.0,
         sigma_roll_deg: float = 60.0,
         sigma_motion_deg: float | None = DEFAULT_SIGMA_MOTION_DEG,
+        position_huber: float | None = DEFAULT_POSITION_HUBER,
         regularization: float = 1e-6,
         max_iterations: int = 30,
         tolerance: float = 1e-5,
@@ -273,6 +288,10 @@ class CoupledSolver(Solver):
                 raise CoupledIKError(f"CoupledSolver: {arg} must be > 0, got {v}")
         if sigma_motion_deg is not None and not sigma_motion_deg > 0:
             raise CoupledIKError("CoupledSolver: sigma_motion_deg must be > 0 or None")
+        if position_huber is not None and not (
+            position_huber > 0 and math.isfinite(position_huber)
+        ):
+            raise CoupledIKError("CoupledSolver: position_huber must be > 0 and finite, or None")
         if coupling is not None and not isinstance(coupling, Coupling):
             raise CoupledIKError("CoupledSolver: coupling must be a Coupling or None")
         if max_iterations < 1 or not tolerance > 0 or regularization < 0:
@@ -285,6 +304,9 @@ class CoupledSolver(Solver):
         self.tolerance = float(tolerance)
         # Inverse variances with metres and radians.
         self.w_position = 1.0 / (sigma_position_mm * 1e-3) ** 2
+        self._pos_knee = (
+            None if position_huber is None else position_huber * sigma_position_mm * 1e-3
+        )
         self.w_axis = (
             1.0 / (sigma_orientation_deg * _DEG) ** 2,
             1.0 / (sigma_yaw_deg * _DEG) ** 2,
@@ -392,6 +414,7 @@ class CoupledSolver(Solver):
         self._digit_joint_names = {d: hand.digit_joints(d) for d in DIGITS}
         self._prior_at_zero = True
         self._active: tuple[frozenset[str], bool, bool] | None = None
+        self._pos_reweight: dict | None = None  # per digit's solver: (position task, name)
         self._seed = seed_configuration(hand)
         self._near_lower = hand.lower + 1e-6  # at_limits: within 1e-6 rad of a limit
         self._near_upper = hand.upper - 1e-6
@@ -412,6 +435,11 @@ class CoupledSolver(Solver):
         key = (digits, with_orientation, motion)
         if key == self._active:
             return
+        self._pos_reweight = (
+            None
+            if self._pos_knee is None
+            else {self._iks[d]: (self._pos_tasks[d], f"{d}_position") for d in digits}
+        )
         for d in DIGITS:
             on = d in digits
             self._pos_tasks[d].configure(f"{d}_position", "soft", self.w_position if on else 0.0)
@@ -470,10 +498,20 @@ class CoupledSolver(Solver):
             irls_weight = self.coupling.irls_weight
             cauchy_weight = self.coupling.weight if self.coupling.robust == "cauchy" else None
             knee = self.coupling.knee
+        pos_reweight = self._pos_reweight
+        if pos_reweight is not None:
+            w_pos, pos_knee = self.w_position, self._pos_knee
         for i in range(1, n + 1):
             remaining = []
             for step in active:
                 ik, robot = step
+                if pos_reweight is not None:
+                    pos = pos_reweight.get(ik)
+                    if pos is not None:  # Huber IRLS: the residual of the last linearization
+                        a = pos[0].error_norm()
+                        pos[0].configure(
+                            pos[1], "soft", w_pos if a <= pos_knee else w_pos * pos_knee / a
+                        )
                 if reweight is not None:
                     gear = reweight.get(ik)
                     if gear is not None:  # IRLS: the weight at the current residual
@@ -526,7 +564,12 @@ class CoupledSolver(Solver):
             R = np.array(self.robot.get_T_world_frame(self._tip_frames[d]))
             if self._T_palm_world is not None:
                 R = self._T_palm_world @ R
-            cost += self.w_position * float(np.sum((R[:3, 3] - T[:3, 3]) ** 2))
+            a2 = float(np.sum((R[:3, 3] - T[:3, 3]) ** 2))
+            k = self._pos_knee
+            if k is None or a2 <= k * k:
+                cost += self.w_position * a2
+            else:  # Huber beyond the knee
+                cost += self.w_position * (2.0 * k * math.sqrt(a2) - k * k)
             e = pin.log3(R[:3, :3].T @ T[:3, :3])  # in the fingertip's local axes
             for w, k in zip(self.w_axis, self._axis_index[d]):
                 cost += w * float(e[k]) ** 2

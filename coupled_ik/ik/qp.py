@@ -50,7 +50,12 @@ import pinocchio as pin
 from coupled_ik.errors import CoupledIKError, SolverError
 from coupled_ik.ik.analytic import AnalyticFingerSolver
 from coupled_ik.ik.base import Solution, Solver, Targets, seed_configuration
-from coupled_ik.ik.coupled import DEFAULT_COUPLING, DEFAULT_SIGMA_MOTION_DEG, Coupling
+from coupled_ik.ik.coupled import (
+    DEFAULT_COUPLING,
+    DEFAULT_POSITION_HUBER,
+    DEFAULT_SIGMA_MOTION_DEG,
+    Coupling,
+)
 from coupled_ik.models import naming
 from coupled_ik.models.hand import HandModel
 from coupled_ik.models.naming import DIGITS
@@ -130,6 +135,8 @@ class QPSolver(Solver):
         sigma_roll_deg: uncertainty (deg) about the finger's long axis; ``math.inf`` ignores it.
         sigma_motion_deg: temporal prior (deg per frame) towards ``q0`` on warm starts; None
             turns it off. Default :data:`DEFAULT_SIGMA_MOTION_DEG`, as CoupledSolver.
+        position_huber: the fingertip position's Huber knee in units of
+            ``sigma_position_mm``, as CoupledSolver; None: Gaussian.
         regularization: weight of ``|q - q_rest|^2`` (1/rad^2), ``q_rest = 0``.
         max_iterations: Gauss-Newton steps at most per solve (cold starts get twice as many).
         tolerance: stop when the largest joint step is below this (rad).
@@ -166,6 +173,7 @@ class QPSolver(Solver):
         sigma_yaw_deg: float = 30.0,
         sigma_roll_deg: float = 60.0,
         sigma_motion_deg: float | None = DEFAULT_SIGMA_MOTION_DEG,
+        position_huber: float | None = DEFAULT_POSITION_HUBER,
         regularization: float = 1e-6,
         max_iterations: int = 30,
         tolerance: float = 1e-7,
@@ -211,6 +219,13 @@ class QPSolver(Solver):
         self.line_search = bool(line_search)
         self.exact_log_jacobian = bool(exact_log_jacobian)
         self.w_position = 1.0 / (sigma_position_mm * 1e-3) ** 2
+        if position_huber is not None and not (
+            position_huber > 0 and math.isfinite(position_huber)
+        ):
+            raise CoupledIKError("QPSolver: position_huber must be > 0 and finite, or None")
+        self._pos_knee = (
+            None if position_huber is None else position_huber * sigma_position_mm * 1e-3
+        )
         w_flex = 1.0 / (sigma_orientation_deg * _DEG) ** 2
         w_yaw = 1.0 / (sigma_yaw_deg * _DEG) ** 2
         w_roll = 0.0 if math.isinf(sigma_roll_deg) else 1.0 / (sigma_roll_deg * _DEG) ** 2
@@ -302,8 +317,9 @@ class QPSolver(Solver):
                 J = None if jacs is None else jacs[self._frame_index[d]]
                 if J is not None:
                     rows_A.append(J[:3])
-                rows_b.append(T_target[:3, 3] - T[:3, 3])
-                rows_w.append(np.full(3, self.w_position))
+                e_p = T_target[:3, 3] - T[:3, 3]
+                rows_b.append(e_p)
+                rows_w.append(np.full(3, self._position_weight(e_p)))
                 labels += [f"{d}_position"] * 3
                 if with_orientation:
                     R_target = T_target[:3, :3]
@@ -370,13 +386,29 @@ class QPSolver(Solver):
             cost=self._map_cost(b, w, labels),
         )
 
+    def _position_weight(self, e_p: np.ndarray) -> float:
+        """The fingertip position's weight at the residual ``e_p`` (m): the Huber IRLS weight
+        ``w min(1, k/|e|)``, or the constant ``w`` without ``position_huber``."""
+        if self._pos_knee is None:
+            return self.w_position
+        a = float(np.linalg.norm(e_p))
+        return self.w_position if a <= self._pos_knee else self.w_position * self._pos_knee / a
+
     def _map_cost(self, b: np.ndarray, w: np.ndarray, labels: list[str]) -> float:
-        """``sum w b^2`` over the rows, with a robust coupling's rows at their robust loss."""
+        """``sum w b^2`` over the rows, with a robust coupling's rows and a Huber position's
+        rows at their robust loss."""
         cost = float(np.sum(w * b**2))
         if self._robust:
             for k, label in enumerate(labels):
                 if label.endswith("_coupling"):
                     cost += self.coupling.cost(float(-b[k])) - float(w[k] * b[k] ** 2)
+        if self._pos_knee is not None:
+            k = self._pos_knee
+            for i, label in enumerate(labels):
+                if label.endswith("_position") and (i == 0 or labels[i - 1] != label):
+                    a = float(np.linalg.norm(b[i : i + 3]))
+                    if a > k:  # Huber beyond the knee: w (2 k |e| - k^2)
+                        cost += self.w_position * (2 * k * a - k * k) - float(w[i]) * a * a
         return cost
 
     def cost(

@@ -58,7 +58,7 @@ from coupled_ik.compare import AnalyticBatchRunner, Comparison, Scenario, compar
 from coupled_ik.ik import AnalyticFingerSolver, CoupledSolver, DLSSolver  # noqa: E402
 from coupled_ik.ik.qp import QPSolver  # noqa: E402
 from coupled_ik.models.hand import HandModel  # noqa: E402
-from coupled_ik.pipeline import MIN_FRAMES_PER_JOB  # noqa: E402
+from coupled_ik.pipeline import CHUNK_LEAD_IN, MIN_FRAMES_PER_JOB  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -679,8 +679,9 @@ def write_report(
             "CSV write); `solve_s` is the solve alone as the command reports it. `x_floor`, "
             "`x_kdl`: time per frame end to end relative to the streaming p50 latency of "
             "`analytic_batch` and `kdl_nr_jl` above (in-process and in-worker figures, "
-            "without their I/O). With `--jobs 2` each half of the recording cold-starts on "
-            "its first frame (the default `--jobs` is one per core, "
+            "without their I/O). With `--jobs 2` the second half of the recording first "
+            f"solves the {CHUNK_LEAD_IN} frames before it (a lead-in, thrown away) and goes "
+            "on warm from there (the default `--jobs` is one per core, "
             f"{os.cpu_count()} here); `workers`: the processes that ran (a chunk holds at least "
             f"{MIN_FRAMES_PER_JOB:,} frames). `at_max_iterations_pct`: frames that ran out of "
             "QP steps (30, "

@@ -34,10 +34,13 @@ Protocol (as in the paper):
   coupled solver against every other method (and, as in the paper, KDL-style vs vendor).
 
 Methods: ``coupled`` (:class:`CoupledSolver` with its defaults, which are set elsewhere and not
-tuned here), ``dls`` (the KDL-style :class:`DLSSolver`, defaults: the baseline standing for the
-paper's kinematic method), ``kdl_nr_jl`` and ``kdl_lma`` (real Orocos KDL, :class:`KDLPeer`,
-one worker process per trial), ``vendor`` (:class:`RegressionSolver`, calibrated per
-participant from simulated 1 s flat-hand and fist recordings at the session's start).
+tuned here; its Huber fingertip-position loss was added after this benchmark showed the isolated
+DIP bend failing, with the textbook knee), ``coupled_l2_position`` (the same with a Gaussian
+position term, ``position_huber=None``: the ablation), ``dls`` (the KDL-style
+:class:`DLSSolver`, defaults: the baseline standing for the paper's kinematic method),
+``kdl_nr_jl`` and ``kdl_lma`` (real Orocos KDL, :class:`KDLPeer`, one worker process per trial),
+``vendor`` (:class:`RegressionSolver`, calibrated per participant from simulated 1 s flat-hand
+and fist recordings at the session's start).
 
 Session, in order: the alignment calibration, the vendor calibration, the 36 trials. Error
 model (:class:`ErrorModel`; the error sources the paper names; SDs of zero-mean Gaussians):
@@ -509,7 +512,7 @@ def simulate_session(
 
 # -- solving ------------------------------------------------------------------------------------
 def method_names(with_kdl: bool) -> list[str]:
-    names = ["coupled", "dls"]
+    names = ["coupled", "coupled_l2_position", "dls"]
     if with_kdl:
         names += ["kdl_nr_jl", "kdl_lma"]
     return [*names, "vendor"]
@@ -519,6 +522,8 @@ def make_variant(name: str, hand: HandModel, calibration: RegressionCalibration)
     """The runner of a method on a participant's hand (no untimed warm-up frames)."""
     if name == "coupled":
         return SolverRunner(CoupledSolver(hand), warmup_frames=0)
+    if name == "coupled_l2_position":  # the ablation: a Gaussian fingertip position term
+        return SolverRunner(CoupledSolver(hand, position_huber=None), warmup_frames=0)
     if name == "dls":
         return SolverRunner(DLSSolver(hand), warmup_frames=0)
     if name.startswith("kdl_"):
@@ -732,6 +737,7 @@ def condition_means(data: dict) -> dict[str, dict[str, list[float]]]:
 # -- figures ------------------------------------------------------------------------------------
 COLORS = {
     "coupled": "#1b7837",
+    "coupled_l2_position": "#7fbc41",
     "dls": "#2166ac",
     "kdl_nr_jl": "#67a9cf",
     "kdl_lma": "#9ecae1",

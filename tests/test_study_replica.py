@@ -46,9 +46,9 @@ def test_tiny_run_writes_the_table_and_figures(tiny_run):
     out, data = tiny_run
     md = (out / "study_replica_custom.md").read_text()
     doc = json.loads((out / "study_replica_custom.json").read_text())
-    expected = ["coupled", "dls", "vendor"]
+    expected = ["coupled", "coupled_l2_position", "dls", "vendor"]
     if kdl_available()[0]:
-        expected[2:2] = ["kdl_nr_jl", "kdl_lma"]
+        expected[3:3] = ["kdl_nr_jl", "kdl_lma"]
     assert list(data["estimates"]) == expected
     assert list(doc["summary"]["methods"]) == expected
     for m in expected:

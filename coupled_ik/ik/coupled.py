@@ -414,7 +414,7 @@ class CoupledSolver(Solver):
         self._digit_joint_names = {d: hand.digit_joints(d) for d in DIGITS}
         self._prior_at_zero = True
         self._active: tuple[frozenset[str], bool, bool] | None = None
-        self._pos_reweight: dict | None = None  # per digit's solver: (position task, name)
+        self._pos_reweight: dict | None = None  # per digit's solver: [task, name, weight]
         self._seed = seed_configuration(hand)
         self._near_lower = hand.lower + 1e-6  # at_limits: within 1e-6 rad of a limit
         self._near_upper = hand.upper - 1e-6
@@ -438,7 +438,9 @@ class CoupledSolver(Solver):
         self._pos_reweight = (
             None
             if self._pos_knee is None
-            else {self._iks[d]: (self._pos_tasks[d], f"{d}_position") for d in digits}
+            else {
+                self._iks[d]: [self._pos_tasks[d], f"{d}_position", self.w_position] for d in digits
+            }
         )
         for d in DIGITS:
             on = d in digits
@@ -509,9 +511,10 @@ class CoupledSolver(Solver):
                     pos = pos_reweight.get(ik)
                     if pos is not None:  # Huber IRLS: the residual of the last linearization
                         a = pos[0].error_norm()
-                        pos[0].configure(
-                            pos[1], "soft", w_pos if a <= pos_knee else w_pos * pos_knee / a
-                        )
+                        w = w_pos if a <= pos_knee else w_pos * pos_knee / a
+                        if w != pos[2]:  # inside the knee the weight stays as it is
+                            pos[0].configure(pos[1], "soft", w)
+                            pos[2] = w
                 if reweight is not None:
                     gear = reweight.get(ik)
                     if gear is not None:  # IRLS: the weight at the current residual

@@ -767,6 +767,19 @@ def plot_sweep(path: Path, sweep: list[dict], class_rows: list[dict], realistic:
     plt.close(fig)
 
 
+def _variant_by_noise_table(rows: list[dict], first: str, prefix: str, cell) -> str:
+    """A table of one row per variant (its name without ``prefix``) and a column per noise
+    level; ``cell`` makes a cell from the rows of that variant and noise level."""
+    noises = list(dict.fromkeys(r["noise_deg"] for r in rows))
+    out = []
+    for v in dict.fromkeys(r["variant"] for r in rows):
+        cells = [v.removeprefix(prefix)]
+        for n in noises:
+            cells.append(cell([r for r in rows if r["variant"] == v and r["noise_deg"] == n]))
+        out.append(cells)
+    return _table([first] + [f"noise {n:g} deg" for n in noises], out)
+
+
 def write_report(
     path: Path, meta: dict, main_rows, class_rows, sweep, choice, target, motion_rows=()
 ) -> None:
@@ -932,18 +945,13 @@ def write_report(
         )
     )
     w("\nDIP RMSE (deg) coupled / decoupled at every noise level:\n\n")
-    noises = list(dict.fromkeys(r["noise_deg"] for r in sweep))
-    sig_names = list(dict.fromkeys(r["variant"] for r in sweep))
-    rows = []
-    for v in sig_names:
-        cells = [v.removeprefix("sigma ")]
-        for n in noises:
-            cc = [r for r in sweep if r["variant"] == v and r["noise_deg"] == n]
-            c = next(r for r in cc if r["class"] == COUPLED_CLASS)["rmse_dip_deg"]
-            d = next(r for r in cc if r["class"] == DECOUPLED_CLASS)["rmse_dip_deg"]
-            cells.append(f"{_f(c)} / {_f(d)}")
-        rows.append(cells)
-    w(_table(["prior"] + [f"noise {n:g} deg" for n in noises], rows))
+
+    def dip_cell(cc: list[dict]) -> str:
+        c = next(r for r in cc if r["class"] == COUPLED_CLASS)["rmse_dip_deg"]
+        d = next(r for r in cc if r["class"] == DECOUPLED_CLASS)["rmse_dip_deg"]
+        return f"{_f(c)} / {_f(d)}"
+
+    w(_variant_by_noise_table(sweep, "prior", "sigma ", dip_cell))
     w(
         "\nSelection rule: `pooled PIP+DIP` = sqrt((PIP_all^2 + DIP_all^2) / 2) over the whole "
         "session (frame-weighted); `worst class` = the larger of (PIP + DIP) / 2 on coupled "
@@ -967,16 +975,14 @@ def write_report(
             "(off: a pure warm start). All-joint RMSE (deg, every joint of every digit over the "
             "whole session) by noise level, and the mean QP steps per frame:\n\n"
         )
-        noises = list(dict.fromkeys(r["noise_deg"] for r in motion_rows))
-        names = list(dict.fromkeys(r["variant"] for r in motion_rows))
-        rows = []
-        for v in names:
-            cells = [v.removeprefix("motion ")]
-            for n in noises:
-                r = next(x for x in motion_rows if x["variant"] == v and x["noise_deg"] == n)
-                cells.append(f"{_f(r['rmse_all_deg'])} ({r['iterations_mean']:.1f})")
-            rows.append(cells)
-        w(_table(["sigma_motion"] + [f"noise {n:g} deg" for n in noises], rows))
+        w(
+            _variant_by_noise_table(
+                motion_rows,
+                "sigma_motion",
+                "motion ",
+                lambda rr: f"{_f(rr[0]['rmse_all_deg'])} ({rr[0]['iterations_mean']:.1f})",
+            )
+        )
         w(f"\nPer joint type at realistic noise ({realistic:g} deg):\n\n")
         rows = []
         for r in motion_rows:

@@ -255,7 +255,9 @@ class CoupledSolver(Solver):
             ``sigma_position_mm`` (default :data:`DEFAULT_POSITION_HUBER`); None: Gaussian.
         regularization: weight of ``|q - q_rest|^2`` (1/rad^2), resolves what data leave free.
         max_iterations: QP steps at most per solve (cold starts get twice as many).
-        tolerance: stop when the largest joint step is below this (rad).
+        tolerance: stop when the largest joint step is below this (rad; 1e-4 rad is 0.006
+            deg: in ``benchmarks/speed.py``'s what-if, 1e-7 to 1e-4 give the same joint
+            errors, and 1e-4 takes a fifth fewer steps than 1e-5).
         reach_tolerance_mm: fingertip error (mm) above which the result is not ``converged``.
     """
 
@@ -274,7 +276,7 @@ class CoupledSolver(Solver):
         position_huber: float | None = DEFAULT_POSITION_HUBER,
         regularization: float = 1e-6,
         max_iterations: int = 30,
-        tolerance: float = 1e-5,
+        tolerance: float = 1e-4,
         reach_tolerance_mm: float = 3.0,
     ):
         super().__init__(hand, reach_tolerance_mm)

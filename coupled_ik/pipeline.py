@@ -33,13 +33,13 @@ from coupled_ik.recordings import (
 INVALID_POLICIES = ("flag", "fail")
 
 MIN_FRAMES_PER_JOB = 2000
+"""Fewest valid frames per worker process of :meth:`Pipeline.solve_recording`: below it the
+process start and the cold start of a chunk cost more than they save."""
 
 CHUNK_LEAD_IN = 200
 """Frames before a chunk's start that a worker solves first, and throws away, when a recording
 is split over processes (``jobs`` > 1): the chunk then starts warm from where the stream would
 be (the solver's temporal prior makes a stream's solution depend on the frames before it)."""
-"""Fewest valid frames per worker process of :meth:`Pipeline.solve_recording`: below it the
-process start and the cold start of a chunk cost more than they save."""
 
 
 def resolve_jobs(jobs: int | None) -> int:

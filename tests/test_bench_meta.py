@@ -32,4 +32,5 @@ def test_machine_info_and_its_report_lines(monkeypatch):
     line = meta.machine_line(m)
     assert line.startswith("Machine: ") and line.endswith("code: an export")
     assert meta.versions_line(m).startswith("Versions: numpy ") and "placo" in meta.versions_line(m)
-    assert len(meta.load_average() or [0, 0, 0]) == 3
+    load = meta.load_average()  # Linux has one
+    assert load is not None and len(load) == 3 and min(load) >= 0.0

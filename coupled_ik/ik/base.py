@@ -301,6 +301,19 @@ def deg(x: float) -> float:
     return x * math.pi / 180.0
 
 
+def mirror_joints(hand: HandModel) -> dict[str, int]:
+    """Per digit whose middle joint may go negative (the thumb's MCP, -4.4 deg on the default
+    hand), that joint's index: a warm start through the straight digit can cross onto the
+    mirrored two-link branch (middle joint negative, its neighbours compensating)."""
+    index = hand.joint_names.index
+    lower = dict(zip(hand.joint_names, hand.lower))
+    return {
+        d: index(naming.hand_joint(d, "middle"))
+        for d in DIGITS
+        if lower[naming.hand_joint(d, "middle")] < 0.0
+    }
+
+
 def seed_configuration(hand: HandModel, flex_deg: float = 25.0) -> np.ndarray:
     """A cold-start seed: flexion joints bent a little, abduction at 0, within limits.
 

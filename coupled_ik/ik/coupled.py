@@ -44,6 +44,7 @@ from coupled_ik.ik.base import (
     WarmStart,
     _frame_count,
     as_sequence,
+    mirror_joints,
     seed_configuration,
     tip_errors,
 )
@@ -421,14 +422,7 @@ class CoupledSolver(Solver):
         self._near_lower = hand.lower + 1e-6  # at_limits: within 1e-6 rad of a limit
         self._near_upper = hand.upper - 1e-6
         self._analytic = AnalyticFingerSolver(hand) if hand.profile is not None else None
-        # Digits whose middle joint may go negative (the thumb's MCP, -4.4 deg on the default
-        # hand): a warm start through the straight digit can cross onto the mirrored branch.
-        lower = dict(zip(hand.joint_names, hand.lower))
-        self._mirror_joints = {
-            d: index(naming.hand_joint(d, "middle"))
-            for d in DIGITS
-            if lower[naming.hand_joint(d, "middle")] < 0.0
-        }
+        self._mirror_joints = mirror_joints(hand)
         self._axis_index = {
             d: (1, 0, 2) if d == "thumb" else (0, 1, 2) for d in DIGITS
         }  # local x, y, z of the flexion, yaw and roll tasks

@@ -49,7 +49,7 @@ import pinocchio as pin
 
 from coupled_ik.errors import CoupledIKError, SolverError
 from coupled_ik.ik.analytic import AnalyticFingerSolver
-from coupled_ik.ik.base import Solution, Solver, Targets, seed_configuration
+from coupled_ik.ik.base import Solution, Solver, Targets, mirror_joints, seed_configuration
 from coupled_ik.ik.coupled import (
     DEFAULT_COUPLING,
     DEFAULT_POSITION_HUBER,
@@ -257,14 +257,7 @@ class QPSolver(Solver):
         self._eye = np.eye(n)
         self._seed = seed_configuration(hand)
         self._analytic = AnalyticFingerSolver(hand) if hand.profile is not None else None
-        # As CoupledSolver: digits whose middle joint may go negative (the thumb's MCP) can be
-        # left on the mirrored branch by a warm start (see CoupledSolver._unmirror).
-        lower = dict(zip(hand.joint_names, hand.lower))
-        self._mirror_joints = {
-            d: index(naming.hand_joint(d, "middle"))
-            for d in DIGITS
-            if lower[naming.hand_joint(d, "middle")] < 0.0
-        }
+        self._mirror_joints = mirror_joints(hand)  # see CoupledSolver._unmirror
 
     # -- the QP of one step ----------------------------------------------------------------
     def build(

@@ -99,6 +99,8 @@ def variants(hand: HandModel, with_kdl: bool, with_pink: bool) -> dict[str, Call
         "analytic": AnalyticFingerSolver,
         "coupled": CoupledSolver,
         "coupled_nocoupling": lambda h: CoupledSolver(h, coupling=None),
+        # the configuration for exact targets: no prior (coupling, motion) biases the answer
+        "coupled_nopriors": lambda h: CoupledSolver(h, coupling=None, sigma_motion_deg=None),
         "qp": QPSolver,
         "dls": DLSSolver,
     }
@@ -202,7 +204,7 @@ def profile_coupled(hand, size, seed) -> dict:
         iks = {d: _Timed(ik, ("solve",)) for d, ik in solver._iks.items()}
         robots = {d: _Timed(r, ("update_kinematics",)) for d, r in solver._robots.items()}
         solver._iks, solver._robots = iks, robots
-        solver._ik_list = [(iks[d], robots[d]) for d in iks]
+        solver._active = None  # the next _configure builds its step records from the wrappers
         parts = {}
         for name in ("_check_targets", "_quality_from_robot", "_configure", "_set_q"):
             timed = _Timed(solver, (name,))
@@ -247,7 +249,7 @@ def profile_coupled(hand, size, seed) -> dict:
     reps = 2000 if size is SIZES["full"] else 200
     t0 = time.perf_counter()
     for _ in range(reps):
-        for ik, _ in solver._ik_list:
+        for ik in solver._iks.values():
             ik.solve(False)
     out["bare_ik_solve_us"] = (time.perf_counter() - t0) / reps * 1e6
     return out
@@ -477,20 +479,22 @@ def add_ratios(e2e: list[dict], main: Comparison) -> None:
 def targets(main: Comparison, e2e: list[dict]) -> list[tuple[str, str, str]]:
     """The issue's speed targets: (target, measured, met?)."""
     out = []
-    for sc, label in (("stream", "clean"), ("stream_noisy", "noisy")):
+    rows = (
+        ("stream", "clean", "coupled", ""),
+        ("stream", "clean", "coupled_nopriors", ", priors off (the exact-target configuration)"),
+        ("stream_noisy", "noisy", "coupled", ""),
+    )
+    for sc, label, variant, how in rows:
         for kdl in ("kdl_nr_jl", "kdl_lma"):
-            k = _p50(main, kdl, sc)
-            if not math.isfinite(k):
+            k, c = _p50(main, kdl, sc), _p50(main, variant, sc)
+            if not (math.isfinite(k) and math.isfinite(c)):
                 continue
-            c, e_c, e_k = (
-                _p50(main, "coupled", sc),
-                _rmse(main, "coupled", sc),
-                _rmse(main, kdl, sc),
-            )
+            e_c, e_k = _rmse(main, variant, sc), _rmse(main, kdl, sc)
             met = c < k and e_c <= e_k
             out.append(
                 (
-                    f"streaming full hand ({label}) faster than {kdl} at equal or better accuracy",
+                    f"streaming full hand ({label}{how}) faster than {kdl} at equal or better "
+                    "accuracy",
                     f"p50 {c:,.0f} us vs {k:,.0f} us; joint RMSE {e_c:.2f} vs {e_k:.2f} deg",
                     "met" if met else "not met",
                 )

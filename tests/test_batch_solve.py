@@ -197,3 +197,21 @@ def test_warm_start_at_the_last_solution_or_elsewhere(models, recording):
     again_expected = CoupledSolver(hand).solve(frames[1], got.q_array.copy())
     again = solver.solve(frames[1], got.q_array)
     np.testing.assert_allclose(again.q_array, again_expected.q_array, atol=TOL)
+
+
+def test_warm_start_after_a_batch(models, recording):
+    # solve_trajectory leaves the robots at its last frame: a later solve from the solution
+    # before the batch must start from there, one from the batch's last frame need not.
+    hand, _ = models
+    targets, _ = _targets(models, recording)
+
+    def frame(i):
+        return {d: T[i] for d, T in targets.items()}
+
+    solver = CoupledSolver(hand)
+    before = solver.solve(frame(0))
+    traj = solver.solve_trajectory({d: T[1:20] for d, T in targets.items()}, q0=before.q_array)
+    for q0, i in ((before.q_array, 20), (traj.q[-1], 21)):
+        expected = CoupledSolver(hand).solve(frame(i), q0.copy())
+        got = solver.solve(frame(i), q0)
+        np.testing.assert_allclose(got.q_array, expected.q_array, atol=TOL)

@@ -180,3 +180,14 @@ def test_solution_fields(right_hand):
     assert all(d in DIGITS for d in sol.tip_orientation_error)
     # the straight hand sits on its lower flexion limits
     assert "index_middle_joint" in sol.at_limits
+
+
+def test_joint_blocks_as_slices_only_where_contiguous():
+    from coupled_ik.ik.coupled import _as_index
+
+    assert _as_index(np.array([4, 5, 6, 7])) == slice(4, 8)
+    q = np.arange(10.0)
+    for idx in ([3, 1, 2], [0, 2, 3], [5, 5]):
+        got = _as_index(np.array(idx))
+        assert isinstance(got, np.ndarray)
+        np.testing.assert_array_equal(q[got], q[idx])

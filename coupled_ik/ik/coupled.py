@@ -353,14 +353,23 @@ class CoupledSolver(Solver):
             robot.update_kinematics()
             self._robots[d] = robot
             self._iks[d] = ik
-        self._ik_list = [(self._iks[d], self._robots[d]) for d in DIGITS]
+        # Per digit: its robot, where its joints sit in the robot's q and in the hand's vector
+        # (slices where contiguous: cheaper than index arrays in the per-frame copies).
+        self._blocks = [
+            (self._robots[d], _as_index(self._q_offsets[d]), _as_index(self._digit_index[d]))
+            for d in DIGITS
+        ]
         self._state_q: np.ndarray | None = None  # the robots' joints after the last solve
+        self._state_list: list[float] = []  # the same as a list (compared with q0 per frame)
         self._q_cache: np.ndarray | None = None  # the robots' joints, None after a change
         self.robot = _HandRobots(self._robots)
         self.T_world_palm = np.array(self._robots[DIGITS[0]].get_T_world_frame(naming.PALM_FRAME))
         identity = np.allclose(self.T_world_palm, np.eye(4), atol=1e-12)
         self._T_palm_world = None if identity else np.linalg.inv(self.T_world_palm)
         self._tip_frames = {d: naming.hand_tip_frame(d) for d in DIGITS}
+        self._tip_getters = {
+            d: (self._robots[d].get_T_world_frame, self._tip_frames[d]) for d in DIGITS
+        }
 
         self._pos_tasks: dict[str, placo.PositionTask] = {}
         self._ori_tasks: dict[str, list[placo.OrientationTask]] = {}
@@ -392,19 +401,23 @@ class CoupledSolver(Solver):
                 g.set_gear(naming.hand_joint(f, "distal"), naming.hand_joint(f, "middle"), r)
                 g.configure(f"{f}_coupling", "soft", self.coupling.weight)
                 self._gear_tasks[f] = g
-        # A robust coupling is reweighted before every QP step (IRLS): per digit's solver its
-        # gear task, the task's name, the PIP and DIP offsets in the robot's q, the ratio.
-        self._reweight: dict[placo.KinematicsSolver, tuple] | None = None
+        # A robust coupling is reweighted before every QP step (IRLS): per finger its gear
+        # task, the task's name, the ratio, the PIP and DIP offsets in the robot's q and in
+        # its steps dq (the residual is followed through the steps: revolute joints add dq).
+        self._reweight: dict[str, tuple] | None = None
         if self.coupling is not None and self.coupling.is_robust:
             self._reweight = {}
             for f, r in self.coupling.ratios().items():
                 robot = self._robots[f]
-                self._reweight[self._iks[f]] = (
+                pip, dip = naming.hand_joint(f, "middle"), naming.hand_joint(f, "distal")
+                self._reweight[f] = (
                     self._gear_tasks[f],
                     f"{f}_coupling",
-                    robot.get_joint_offset(naming.hand_joint(f, "middle")),
-                    robot.get_joint_offset(naming.hand_joint(f, "distal")),
                     r,
+                    robot.get_joint_offset(pip),
+                    robot.get_joint_offset(dip),
+                    robot.get_joint_v_offset(pip),
+                    robot.get_joint_v_offset(dip),
                 )
         # One joints task per digit serves as the regularization towards rest (q = 0, weight
         # eps) and, on warm starts with a motion prior, as the prior towards the previous frame.
@@ -415,9 +428,13 @@ class CoupledSolver(Solver):
             prior.configure(f"{d}_prior", "soft", self.w_rest)
             self._priors[d] = prior
         self._digit_joint_names = {d: hand.digit_joints(d) for d in DIGITS}
+        self._prior_joints = [
+            (self._priors[d], [(n, hand.joint_names.index(n)) for n in hand.digit_joints(d)])
+            for d in DIGITS
+        ]
         self._prior_at_zero = True
         self._active: tuple[frozenset[str], bool, bool] | None = None
-        self._pos_reweight: dict | None = None  # per digit's solver: [task, name, weight]
+        self._steps: list[tuple] = []  # what _iterate steps, set by _configure
         self._seed = seed_configuration(hand)
         self._near_lower = hand.lower + 1e-6  # at_limits: within 1e-6 rad of a limit
         self._near_upper = hand.upper - 1e-6
@@ -431,13 +448,21 @@ class CoupledSolver(Solver):
         key = (digits, with_orientation, motion)
         if key == self._active:
             return
-        self._pos_reweight = (
-            None
-            if self._pos_knee is None
-            else {
-                self._iks[d]: [self._pos_tasks[d], f"{d}_position", self.w_position] for d in digits
-            }
-        )
+        # Per digit, what a QP step needs: its solver, its robot, the Huber-reweighted position
+        # task ([task, name, weight], targeted digits only) and the IRLS coupling (or None).
+        huber = self._pos_knee is not None
+        gears = self._reweight or {}
+        self._steps = [
+            (
+                self._iks[d],
+                self._robots[d],
+                [self._pos_tasks[d], f"{d}_position", self.w_position]
+                if huber and d in digits
+                else None,
+                gears.get(d),
+            )
+            for d in DIGITS
+        ]
         for d in DIGITS:
             on = d in digits
             self._pos_tasks[d].configure(f"{d}_position", "soft", self.w_position if on else 0.0)
@@ -459,79 +484,85 @@ class CoupledSolver(Solver):
                 prior.set_joints(dict.fromkeys(self._digit_joint_names[d], 0.0))
             self._prior_at_zero = True
             return
-        for d, prior in self._priors.items():
-            prior.set_joints(dict(zip(self._digit_joint_names[d], qvec[self._digit_index[d]])))
+        values = qvec.tolist()
+        for prior, joints in self._prior_joints:
+            set_joint = prior.set_joint
+            for name, i in joints:
+                set_joint(name, values[i])
         self._prior_at_zero = False
 
     def _set_q(self, qvec: np.ndarray) -> None:
         self._q_cache = None
-        for d, robot in self._robots.items():
+        for robot, at_robot, at_hand in self._blocks:
             q = robot.state.q
-            q[self._q_offsets[d]] = qvec[self._digit_index[d]]
+            q[at_robot] = qvec[at_hand]
             robot.state.q = q
             robot.update_kinematics()
+
+    def _remember_state(self, qvec: np.ndarray | None) -> None:
+        """Where the robots are after a solve (None: unknown), for the next warm start."""
+        self._state_q = None if qvec is None else qvec.copy()
+        self._state_list = [] if qvec is None else qvec.tolist()
 
     def _get_q(self) -> np.ndarray:
         """The robots' joint angles (a new array); read once per change of the state."""
         if self._q_cache is None:
             q = np.empty(len(self.hand.joint_names))
-            for d, robot in self._robots.items():
-                q[self._digit_index[d]] = robot.state.q[self._q_offsets[d]]
+            for robot, at_robot, at_hand in self._blocks:
+                q[at_hand] = robot.state.q[at_robot]
             self._q_cache = q
         return self._q_cache.copy()
 
-    def _iterate(self, n: int, digits=DIGITS) -> tuple[int, bool]:
+    def _iterate(self, n: int) -> tuple[int, bool]:
         """Up to ``n`` QP steps of each digit, until each digit's largest step is below the
         tolerance. Returns the steps of the slowest digit and whether all converged."""
-        if digits is DIGITS:
-            active = self._ik_list
-        else:
-            active = [(self._iks[d], self._robots[d]) for d in digits]
         tol = self.tolerance
         tol2 = tol * tol
         self._q_cache = None  # the steps move the robots
-        reweight = self._reweight
-        if reweight is not None:
+        w_pos, pos_knee = self.w_position, self._pos_knee
+        if self._reweight is not None:
             # Coupling.irls_weight, with the Cauchy case inlined (it runs before every step)
             irls_weight = self.coupling.irls_weight
             cauchy_weight = self.coupling.weight if self.coupling.robust == "cauchy" else None
             knee = self.coupling.knee
-        pos_reweight = self._pos_reweight
-        if pos_reweight is not None:
-            w_pos, pos_knee = self.w_position, self._pos_knee
+        # [step, coupling residual]: the residual at the current posture, followed through
+        # the steps (dq adds to the revolute joints) instead of read back from the robot.
+        active = []
+        for step in self._steps:
+            gear = step[3]
+            if gear is None:
+                active.append([step, 0.0])
+            else:
+                q = step[1].state.q
+                active.append([step, q.item(gear[4]) - gear[2] * q.item(gear[3])])
         for i in range(1, n + 1):
             remaining = []
-            for step in active:
-                ik, robot = step
-                if pos_reweight is not None:
-                    pos = pos_reweight.get(ik)
-                    if pos is not None:  # Huber IRLS: the residual of the last linearization
-                        a = pos[0].error_norm()
-                        w = w_pos if a <= pos_knee else w_pos * pos_knee / a
-                        if w != pos[2]:  # inside the knee the weight stays as it is
-                            pos[0].configure(pos[1], "soft", w)
-                            pos[2] = w
-                if reweight is not None:
-                    gear = reweight.get(ik)
-                    if gear is not None:  # IRLS: the weight at the current residual
-                        task, label, i_pip, i_dip, r = gear
-                        q = robot.state.q
-                        e = q.item(i_dip) - r * q.item(i_pip)
-                        if cauchy_weight is not None:
-                            u = e / knee
-                            task.configure(label, "soft", cauchy_weight / (1.0 + u * u))
-                        else:
-                            task.configure(label, "soft", irls_weight(e))
+            for entry in active:
+                (ik, robot, pos, gear), e = entry
+                if pos is not None:  # Huber IRLS: the residual of the last linearization
+                    a = pos[0].error_norm()
+                    w = w_pos if a <= pos_knee else w_pos * pos_knee / a
+                    if w != pos[2]:  # inside the knee the weight stays as it is
+                        pos[0].configure(pos[1], "soft", w)
+                        pos[2] = w
+                if gear is not None:  # IRLS: the coupling's weight at the current residual
+                    if cauchy_weight is not None:
+                        u = e / knee
+                        gear[0].configure(gear[1], "soft", cauchy_weight / (1.0 + u * u))
+                    else:
+                        gear[0].configure(gear[1], "soft", irls_weight(e))
                 try:
                     dq = ik.solve(True)
                 except Exception as exc:  # placo.QPError and friends
                     raise SolverError(f"PlaCo QP step failed: {exc}") from exc
                 robot.update_kinematics()
+                if gear is not None:
+                    entry[1] = e + dq.item(gear[6]) - gear[2] * dq.item(gear[5])
                 # max|dq| >= tol, decided by the cheaper squared norm where it can be:
                 # max^2 <= |dq|^2 <= size * max^2.
-                s2 = dq @ dq
+                s2 = dq.dot(dq)
                 if s2 >= tol2 and (s2 >= tol2 * dq.size or abs(dq).max() >= tol):
-                    remaining.append(step)
+                    remaining.append(entry)
             if not remaining:
                 return i, True
             active = remaining
@@ -539,19 +570,28 @@ class CoupledSolver(Solver):
 
     def _quality_from_robot(self, qvec, targets):
         # The robot's kinematics are current after the last step: read the frames from it.
-        digits = list(targets)
-        get = self.robot.get_T_world_frame
-        reached = np.array([get(self._tip_frames[d]) for d in digits])
-        if self._T_palm_world is not None:
-            reached = self._T_palm_world @ reached
-        if not digits:
-            pos_err = rot_err = np.zeros(0)
-        else:
-            pos_err, rot_err = tip_errors(reached, np.array([targets[d] for d in digits]))
+        pos, rot = {}, {}
+        palm = self._T_palm_world
+        for d, T in targets.items():
+            get, frame = self._tip_getters[d]
+            R = get(frame)
+            if palm is not None:
+                R = palm @ R
+            # tip_errors' formulas for one frame, on lists (numpy is slower at this size): the
+            # distance, and the geodesic angle from the trace of R^T T.
+            (r0, r1, r2, _), (t0, t1, t2, _) = R.tolist(), T.tolist()
+            pos[d] = math.sqrt((r0[3] - t0[3]) ** 2 + (r1[3] - t1[3]) ** 2 + (r2[3] - t2[3]) ** 2)
+            c = (
+                r0[0] * t0[0] + r0[1] * t0[1] + r0[2] * t0[2]
+                + r1[0] * t1[0] + r1[1] * t1[1] + r1[2] * t1[2]
+                + r2[0] * t2[0] + r2[1] * t2[1] + r2[2] * t2[2]
+                - 1.0
+            ) * 0.5  # fmt: skip
+            rot[d] = math.acos(1.0 if c > 1.0 else -1.0 if c < -1.0 else c)
         mask = (qvec <= self._near_lower) | (qvec >= self._near_upper)
         names = self.hand.joint_names
         lim = tuple(names[i] for i in np.flatnonzero(mask)) if mask.any() else ()
-        return (dict(zip(digits, pos_err.tolist())), dict(zip(digits, rot_err.tolist())), lim)
+        return pos, rot, lim
 
     def _cost_from_robot(self, targets, q_prior: np.ndarray | None) -> float:
         """The objective at the robot's current (updated) configuration."""
@@ -626,7 +666,7 @@ class CoupledSolver(Solver):
             state is not None
             and isinstance(q0, np.ndarray)
             and q0.shape == state.shape
-            and np.array_equal(q0, state)
+            and q0.tolist() == self._state_list
         )
         if at_state:
             q0 = state
@@ -635,8 +675,9 @@ class CoupledSolver(Solver):
         self._state_q = None
         iterations, done = self._solve_q(targets, q0, True, at_state)
         qvec = self._get_q()
-        self._state_q = qvec.copy()
-        coupling = {f: float(qvec[i_dip] - r * qvec[i_pip]) for f, r, i_pip, i_dip in self._pairs}
+        self._remember_state(qvec)
+        values = self._state_list
+        coupling = {f: values[i_dip] - r * values[i_pip] for f, r, i_pip, i_dip in self._pairs}
         quality = self._quality_from_robot(qvec, targets)
         return self._solution(qvec, done, iterations, quality, t0, coupling)
 
@@ -706,7 +747,7 @@ class CoupledSolver(Solver):
                 pending = 0
         if progress is not None and pending:
             progress(pending)
-        self._state_q = None if last is None else last.copy()
+        self._remember_state(last)
         if self._T_palm_world is not None:
             reached = self._T_palm_world @ reached
         pos, rot = tip_errors(reached, wanted)
@@ -766,3 +807,11 @@ class CoupledSolver(Solver):
             n += n2
         iterations += n
         return iterations, done
+
+
+def _as_index(indices: np.ndarray) -> slice | np.ndarray:
+    """``indices`` as a slice where they are a contiguous increasing run, else as they are."""
+    idx = np.asarray(indices, dtype=int)
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + idx.size)
+    return idx

@@ -539,7 +539,8 @@ class CoupledSolver(Solver):
             remaining = []
             for entry in active:
                 (ik, robot, pos, gear), e = entry
-                if pos is not None:  # Huber IRLS: the residual of the last linearization
+                if pos is not None:  # Huber IRLS: the residual at the current posture
+                    pos[0].update()
                     a = pos[0].error_norm()
                     w = w_pos if a <= pos_knee else w_pos * pos_knee / a
                     if w != pos[2]:  # inside the knee the weight stays as it is

@@ -99,8 +99,11 @@ def variants(hand: HandModel, with_kdl: bool, with_pink: bool) -> dict[str, Call
         "analytic": AnalyticFingerSolver,
         "coupled": CoupledSolver,
         "coupled_nocoupling": lambda h: CoupledSolver(h, coupling=None),
-        # the configuration for exact targets: no prior (coupling, motion) biases the answer
-        "coupled_nopriors": lambda h: CoupledSolver(h, coupling=None, sigma_motion_deg=None),
+        # the configuration for exact targets: no prior (coupling, motion) biases the answer,
+        # and a Gaussian position (no residual beyond the Huber knee to reweight)
+        "coupled_exact": lambda h: CoupledSolver(
+            h, coupling=None, sigma_motion_deg=None, position_huber=None
+        ),
         "qp": QPSolver,
         "dls": DLSSolver,
     }
@@ -264,11 +267,16 @@ NOT_PARTS = (
 )
 
 
+WHAT_IF_TOLERANCES = (1e-6, 1e-5, 1e-4, 1e-3, 3e-3, 1e-2)
+"""The step tolerances (rad) of what-if 1."""
+
+
 def coupled_what_if(hand, size, seed) -> tuple[Comparison, list[dict]]:
     """Measured what-ifs for CoupledSolver's speed, without changing it.
 
-    1. The step tolerance (default 1e-7 rad on the largest joint step) against iterations,
-       latency and joint error, streaming clean and noisy targets.
+    1. The step tolerance (rad on the largest joint step; default
+       :data:`~coupled_ik.ik.coupled.DEFAULT_TOLERANCE`) against iterations, latency and joint
+       error, streaming clean and noisy targets.
     2. One bare PlaCo QP step (repeated in place) of CoupledSolver's per-digit problems
        against one QP for the whole hand with the same tasks (what CoupledSolver solved before
        commit 0779d2e): the digits share no joint, so the two take the same steps.
@@ -280,7 +288,7 @@ def coupled_what_if(hand, size, seed) -> tuple[Comparison, list[dict]]:
     )
     vs = {
         f"tolerance {tol:g} rad": (lambda h, tol=tol: CoupledSolver(h, tolerance=tol))
-        for tol in (1e-7, 1e-6, 1e-5, 1e-4)
+        for tol in WHAT_IF_TOLERANCES
     }
     table = compare(hand, vs, [clean, noisy], repeats=size["repeats"])
     frame = hand.fingertip_frames(q[10])
@@ -481,7 +489,7 @@ def targets(main: Comparison, e2e: list[dict]) -> list[tuple[str, str, str]]:
     out = []
     rows = (
         ("stream", "clean", "coupled", ""),
-        ("stream", "clean", "coupled_nopriors", ", priors off (the exact-target configuration)"),
+        ("stream", "clean", "coupled_exact", ", the exact-target configuration"),
         ("stream_noisy", "noisy", "coupled", ""),
     )
     for sc, label, variant, how in rows:

@@ -18,7 +18,7 @@ from coupled_ik.models.naming import HAND_JOINT_NAMES
 from coupled_ik.pipeline import Pipeline
 from coupled_ik.recordings import read_recording, read_table, write_table
 
-TOL = 1e-4  # rad: CoupledSolver stops below 1e-4 rad per step
+TOL = 1e-4  # rad: two ways of solving the same frames agree to this
 
 
 @pytest.fixture(scope="module")

@@ -61,8 +61,10 @@ def test_same_answers_as_coupled_solver_on_exact_targets(right_hand, coupling):
 def test_same_answers_as_coupled_solver_on_noisy_targets(right_hand, coupling):
     # 2 mm and 3 deg per axis of noise. Where PlaCo's iteration stops by its step tolerance,
     # QPSolver must find the same posture; both may also cycle without converging (a property
-    # of full Gauss-Newton steps, shared), which must stay the exception.
-    placo = CoupledSolver(right_hand, coupling=coupling, sigma_motion_deg=10.0)
+    # of full Gauss-Newton steps, shared), which must stay the exception. Noise this large
+    # makes some solves converge slowly (linearly), where the default step tolerance (1e-3
+    # rad) stops up to 0.06 deg short: the optima are compared at 1e-5.
+    placo = CoupledSolver(right_hand, coupling=coupling, sigma_motion_deg=10.0, tolerance=1e-5)
     qp = QPSolver(right_hand, coupling=coupling, sigma_motion_deg=10.0)
     rng = np.random.default_rng(21)
     finished = qp_finished = compared = 0

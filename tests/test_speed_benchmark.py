@@ -30,7 +30,7 @@ def test_quick_run_writes_the_tables(quick_run):
     md = (out / "speed_quick.md").read_text()
     for heading in ("streaming (warm starts)", "cold starts", "number of digits", "frames"):
         assert heading in md
-    expected = {"analytic_batch", "analytic", "coupled", "coupled_nocoupling", "coupled_nopriors"}
+    expected = {"analytic_batch", "analytic", "coupled", "coupled_nocoupling", "coupled_exact"}
     expected |= {"qp", "dls"}
     if kdl_available()[0]:
         expected |= {"kdl_nr_jl", "kdl_lma"}

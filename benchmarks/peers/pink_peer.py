@@ -35,7 +35,7 @@ import numpy as np
 from coupled_ik.errors import CoupledIKError, SolverError
 from coupled_ik.ik.analytic import AnalyticFingerSolver
 from coupled_ik.ik.base import Solution, Solver, Targets, seed_configuration
-from coupled_ik.ik.coupled import DEFAULT_SIGMA_MOTION_DEG, Coupling
+from coupled_ik.ik.coupled import DEFAULT_SIGMA_MOTION_DEG, DEFAULT_TOLERANCE, Coupling
 from coupled_ik.models import naming
 from coupled_ik.models.hand import HandModel
 from coupled_ik.models.naming import DIGITS
@@ -66,7 +66,8 @@ class PinkSolver(Solver):
             sigma_motion_deg, regularization: as in CoupledSolver (mm, deg, 1/rad^2), with
             its defaults (the temporal prior included).
         max_iterations: IK steps at most per frame (cold starts get twice as many).
-        tolerance: stop when the largest joint step is below this (rad).
+        tolerance: stop when the largest joint step is below this (rad); CoupledSolver's
+            default, so that both stop by the same rule.
         config_limit_gain: pink's ``ConfigurationLimit`` gain in (0, 1]: the fraction of the
             distance to a limit one step may cover (pink's default 0.5; 0.95 reaches a limit
             in a few steps without stepping over it by rounding).
@@ -88,7 +89,7 @@ class PinkSolver(Solver):
         sigma_motion_deg: float | None = DEFAULT_SIGMA_MOTION_DEG,
         regularization: float = 1e-6,
         max_iterations: int = 30,
-        tolerance: float = 1e-7,
+        tolerance: float = DEFAULT_TOLERANCE,
         config_limit_gain: float = 0.95,
         qp_settings: Mapping[str, float] | None = None,
         reach_tolerance_mm: float = 3.0,

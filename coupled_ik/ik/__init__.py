@@ -6,6 +6,7 @@ from coupled_ik.ik.coupled import (
     DEFAULT_COUPLING,
     DEFAULT_POSITION_HUBER,
     DEFAULT_SIGMA_MOTION_DEG,
+    DEFAULT_TOLERANCE,
     CoupledSolver,
     Coupling,
 )
@@ -15,6 +16,7 @@ __all__ = [
     "DEFAULT_COUPLING",
     "DEFAULT_POSITION_HUBER",
     "DEFAULT_SIGMA_MOTION_DEG",
+    "DEFAULT_TOLERANCE",
     "AnalyticFingerSolver",
     "CoupledSolver",
     "Coupling",

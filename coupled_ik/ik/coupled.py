@@ -163,6 +163,9 @@ at 33 frames/s; ``benchmarks/results/accuracy.md``). It is a per-frame quantity:
 move less per frame, so the same value is relatively looser at 100 Hz. ``None`` turns it off
 (pure warm starts, as for exact targets, where any prior is a bias)."""
 
+DEFAULT_TOLERANCE = 1e-3
+"""CoupledSolver's default step tolerance (rad on the largest joint step of a digit)."""
+
 DEFAULT_POSITION_HUBER = 1.345
 """CoupledSolver's default Huber knee of the fingertip position residual, in units of
 ``sigma_position_mm``: the textbook constant (95 % efficiency under Gaussian errors), not tuned
@@ -256,9 +259,11 @@ class CoupledSolver(Solver):
             ``sigma_position_mm`` (default :data:`DEFAULT_POSITION_HUBER`); None: Gaussian.
         regularization: weight of ``|q - q_rest|^2`` (1/rad^2), resolves what data leave free.
         max_iterations: QP steps at most per solve (cold starts get twice as many).
-        tolerance: stop when the largest joint step is below this (rad; 1e-4 rad is 0.006
-            deg: in ``benchmarks/speed.py``'s what-if, 1e-7 to 1e-4 give the same joint
-            errors, and 1e-4 takes a fifth fewer steps than 1e-5).
+        tolerance: stop when the largest joint step is below this (rad; 1e-3 rad is 0.06
+            deg: in ``benchmarks/speed.py``'s what-if, 1e-6 to 1e-3 give the same joint
+            errors to 0.001 deg, and 1e-3 takes a quarter fewer steps than 1e-4. Near a
+            solution Gauss-Newton steps shrink fast, so the last step is much larger than
+            what is left).
         reach_tolerance_mm: fingertip error (mm) above which the result is not ``converged``.
     """
 
@@ -277,7 +282,7 @@ class CoupledSolver(Solver):
         position_huber: float | None = DEFAULT_POSITION_HUBER,
         regularization: float = 1e-6,
         max_iterations: int = 30,
-        tolerance: float = 1e-4,
+        tolerance: float = DEFAULT_TOLERANCE,
         reach_tolerance_mm: float = 3.0,
     ):
         super().__init__(hand, reach_tolerance_mm)

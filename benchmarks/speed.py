@@ -29,7 +29,8 @@ What it measures, all through the public API (``solver.solve`` per frame, timed 
    those digits' glove columns).
 
 The machine is shared with other work: every timing is a median over ``--repeats`` runs of each
-frame, and the load average is recorded before and after.
+frame (or command), the runs interleaved (every variant once per round, then again), and the
+load average is recorded before and after.
 """
 
 from __future__ import annotations
@@ -402,36 +403,48 @@ def end_to_end(size, seed, workdir: Path) -> list[dict]:
         path = workdir / f"free_{n}_{k}digits.csv"
         write_table(path, cols)
         recordings[(n, k)] = path
-    for (n, k), path in sorted(recordings.items()):
-        for jobs in size["e2e_jobs"]:
-            if k < len(DIGIT_ORDER) and jobs != 1:
-                continue
-            out = workdir / "solved.csv"
+    configs = [
+        (n, k, jobs, path)
+        for (n, k), path in sorted(recordings.items())
+        for jobs in size["e2e_jobs"]
+        if k == len(DIGIT_ORDER) or jobs == 1
+    ]
+    # Every configuration once per round, then again: the machine is shared, and a burst of
+    # load should fall on one run of several configurations, not on every run of one.
+    runs: dict[tuple, list] = {}
+    for _ in range(size["repeats"]):
+        for n, k, jobs, path in configs:
+            out = workdir / f"solved_{n}_{k}_{jobs}.csv"
             load = load_average()
             t0 = time.perf_counter()
             proc = _cli(["solve", str(path), "-o", str(out), "--no-progress", "-j", str(jobs)])
             wall = time.perf_counter() - t0
-            solved = read_table(out)
-            text = proc.stdout
-            inner = float(text.split("frames/s (")[1].split(" s)")[0])
-            rows.append(
-                {
-                    "frames": n,
-                    "digits": k,
-                    "jobs": jobs,
-                    "workers": max(1, min(jobs, n // MIN_FRAMES_PER_JOB)),
-                    "wall_s": wall,
-                    "fps_end_to_end": n / wall,
-                    "solve_s": inner,
-                    "fps_solve_only": n / inner,
-                    "io_and_startup_s": wall - inner,
-                    "converged_pct": 100.0 * float(np.mean(solved["converged"])),
-                    "iterations_mean": float(np.mean(solved["iterations"])),
-                    "at_max_iterations_pct": 100.0
-                    * float(np.mean(solved["iterations"] >= DEFAULT_MAX_ITERATIONS)),
-                    "load_before": load,
-                }
-            )
+            inner = float(proc.stdout.split("frames/s (")[1].split(" s)")[0])
+            runs.setdefault((n, k, jobs), []).append((wall, inner, load))
+    for n, k, jobs, _path in configs:
+        measured = runs[(n, k, jobs)]
+        wall = float(np.median([m[0] for m in measured]))
+        inner = float(np.median([m[1] for m in measured]))
+        solved = read_table(workdir / f"solved_{n}_{k}_{jobs}.csv")
+        rows.append(
+            {
+                "frames": n,
+                "digits": k,
+                "jobs": jobs,
+                "workers": max(1, min(jobs, n // MIN_FRAMES_PER_JOB)),
+                "runs": len(measured),
+                "wall_s": wall,
+                "fps_end_to_end": n / wall,
+                "solve_s": inner,
+                "fps_solve_only": n / inner,
+                "io_and_startup_s": wall - inner,
+                "converged_pct": 100.0 * float(np.mean(solved["converged"])),
+                "iterations_mean": float(np.mean(solved["iterations"])),
+                "at_max_iterations_pct": 100.0
+                * float(np.mean(solved["iterations"] >= DEFAULT_MAX_ITERATIONS)),
+                "load_before": measured[0][2],
+            }
+        )
     return rows
 
 
@@ -536,6 +549,7 @@ E2E_COLUMNS = (
     "digits",
     "jobs",
     "workers",
+    "runs",
     "wall_s",
     "fps_end_to_end",
     "us_per_frame_end_to_end",
@@ -578,7 +592,8 @@ def write_report(
     w(versions_line(m) + "\n\n")
     w(
         f"The machine is shared with other engineers running tests: every per-frame time is "
-        f"the median over {meta['repeats']} runs of that frame, and tables report the median "
+        f"the median over {meta['repeats']} runs of that frame (interleaved: every variant "
+        f"runs once per round), and tables report the median "
         f"(p50) and 99th percentile (p99) over frames. Latencies in microseconds (us), "
         f"throughput in frames per second of summed frame time, joint errors in degrees, "
         f"fingertip errors in millimetres.\n\n"
@@ -686,9 +701,11 @@ def write_report(
             f"`{meta.get('e2e_command')}`: a simulated glove recording "
             "(`coupled-ik simulate --motion free --noise-deg 0.5`, 100 Hz, the first N frames; "
             "fewer digits: only those digits' glove columns), solved by the command in a "
-            "subprocess and timed from outside. `fps_end_to_end` = frames / wall time of "
-            "the whole command (interpreter start, imports, models, CSV read, solve, atomic "
-            "CSV write); `solve_s` is the solve alone as the command reports it. `x_floor`, "
+            "subprocess and timed from outside, `runs` times (each configuration once per "
+            "round; `wall_s` and `solve_s` are medians over the runs). `fps_end_to_end` = "
+            "frames / wall time of the whole command (interpreter start, imports, models, "
+            "CSV read, solve, atomic CSV write); `solve_s` is the solve alone as the command "
+            "reports it. `x_floor`, "
             "`x_kdl`: time per frame end to end relative to the streaming p50 latency of "
             "`analytic_batch` and `kdl_nr_jl` above (in-process and in-worker figures, "
             "without their I/O). With `--jobs 2` the second half of the recording first "
@@ -699,7 +716,7 @@ def write_report(
             "QP steps (30, "
             "mostly the thumb near straight, cycling between postures with about the same "
             "fingertip under sensor noise). `load_before`: load average (1, 5, 15 min) before "
-            "the run.\n\n"
+            "the first run.\n\n"
         )
         w(_table(e2e, E2E_COLUMNS))
     notes = meta.get("kdl_notes") or {}

@@ -412,7 +412,8 @@ def compare(
         variants: ``{name: Solver | Runner | factory}``; factories are called once.
         scenarios: the scenarios.
         repeats: runs per variant and scenario; each frame's time is its median over the
-            runs (robust on a shared machine); errors come from the first run.
+            runs (robust on a shared machine: the runs are interleaved, every variant on every
+            scenario once per round); errors come from the first run.
 
     Returns:
         The :class:`Comparison`, rows in variant-major order.
@@ -424,20 +425,27 @@ def compare(
     runners = {name: _as_runner(v, hand, name) for name, v in variants.items()}
     rows: list[dict[str, Any]] = []
     results: dict[tuple[str, str], RunResult] = {}
-    for vname, runner in runners.items():
-        for sc in scenarios:
-            runs, walls = [], []
-            for _ in range(repeats):
+    # Repeat-major: every variant runs once before any runs again, so that a burst of load on
+    # a shared machine falls on one run of several variants, not on all runs of one.
+    runs: dict[tuple[str, str], list[RunResult]] = {}
+    walls: dict[tuple[str, str], list[float]] = {}
+    for _ in range(repeats):
+        for vname, runner in runners.items():
+            for sc in scenarios:
                 t0 = time.perf_counter()
-                runs.append(runner.run(hand, sc))
-                walls.append(time.perf_counter() - t0)
-            res = runs[0]
-            res.notes.setdefault("wall_s", float(np.median(walls)))
+                runs.setdefault((vname, sc.name), []).append(runner.run(hand, sc))
+                walls.setdefault((vname, sc.name), []).append(time.perf_counter() - t0)
+    for vname in runners:
+        for sc in scenarios:
+            key = (vname, sc.name)
+            res = runs[key][0]
+            res.notes.setdefault("wall_s", float(np.median(walls[key])))
             if repeats > 1:
                 res = dataclasses.replace(
-                    res, frame_time=np.median(np.stack([r.frame_time for r in runs]), axis=0)
+                    res,
+                    frame_time=np.median(np.stack([r.frame_time for r in runs[key]]), axis=0),
                 )
-            results[(vname, sc.name)] = res
+            results[key] = res
             rows.append({"variant": vname, **metrics(hand, sc, res)})
     return Comparison(rows, results)
 

@@ -98,6 +98,25 @@ def test_joint_errors_by_type_and_repeats_take_the_median(right_hand):
     assert runner.calls == 3
 
 
+def test_repeats_are_interleaved_across_variants(right_hand):
+    order = []
+
+    class Logged(_OffsetRunner):
+        def __init__(self, name):
+            super().__init__("_middle_joint", 0.0, [1e-3])
+            self.name = name
+
+        def run(self, hand, scenario):
+            order.append((self.name, scenario.name))
+            return super().run(hand, scenario)
+
+    scenarios = [_scenario(right_hand, n=2), _scenario(right_hand, n=3)]
+    table = compare(right_hand, {"a": Logged("a"), "b": Logged("b")}, scenarios, repeats=2)
+    one_round = [("a", "cold-2"), ("a", "cold-3"), ("b", "cold-2"), ("b", "cold-3")]
+    assert order == one_round * 2
+    assert [(r["variant"], r["scenario"]) for r in table.rows] == one_round
+
+
 def test_stream_warm_starts_and_cold_does_not(right_hand):
     solver = _RecordingSolver(right_hand)
     sc = _scenario(right_hand, n=4, mode="stream")

@@ -260,10 +260,10 @@ class CoupledSolver(Solver):
         regularization: weight of ``|q - q_rest|^2`` (1/rad^2), resolves what data leave free.
         max_iterations: QP steps at most per solve (cold starts get twice as many).
         tolerance: stop when the largest joint step is below this (rad; 1e-3 rad is 0.06
-            deg: in ``benchmarks/speed.py``'s what-if, 1e-6 to 1e-3 give the same joint
-            errors to 0.001 deg, and 1e-3 takes a quarter fewer steps than 1e-4. Near a
-            solution Gauss-Newton steps shrink fast, so the last step is much larger than
-            what is left).
+            deg). Near a solution Gauss-Newton steps shrink quadratically, so the last step
+            is much larger than what is left: in ``benchmarks/speed.py``'s what-if, 1e-6 to
+            1e-2 give the same joint RMSE (to 0.01 deg) and 1e-6 to 1e-3 the same largest
+            joint error (to 0.02 deg), and 1e-3 takes a quarter fewer steps than 1e-4.
         reach_tolerance_mm: fingertip error (mm) above which the result is not ``converged``.
     """
 

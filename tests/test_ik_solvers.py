@@ -7,9 +7,11 @@ import math
 import numpy as np
 import pytest
 from conftest import sample_unique_postures
+from scipy.spatial.transform import Rotation
 
 from coupled_ik import CoupledIKError, UnknownNameError
 from coupled_ik.ik import AnalyticFingerSolver, CoupledSolver, Coupling, DLSSolver
+from coupled_ik.ik.base import tip_errors
 from coupled_ik.models.hand import HandModel
 from coupled_ik.models.naming import DIGITS, hand_joint
 from coupled_ik.models.transforms import make_T
@@ -191,3 +193,28 @@ def test_joint_blocks_as_slices_only_where_contiguous():
         got = _as_index(np.array(idx))
         assert isinstance(got, np.ndarray)
         np.testing.assert_array_equal(q[got], q[idx])
+
+
+def test_solution_quality_matches_the_fk_of_its_joints(right_hand):
+    # CoupledSolver computes a Solution's fingertip errors from its robots, on lists: they must
+    # be tip_errors of the model's FK at the solution, for the same targets.
+    rng = np.random.default_rng(5)
+    solver = CoupledSolver(right_hand)
+    for q in sample_unique_postures(right_hand, 4, seed=6):
+        exact = right_hand.fingertip_frames(q)
+        targets = {
+            d: make_T(
+                T[:3, :3] @ Rotation.from_rotvec(rng.normal(0, 0.05, 3)).as_matrix(),
+                T[:3, 3] + rng.normal(0, 0.003, 3),
+            )
+            for d, T in exact.items()
+        }
+        sol = solver.solve(targets, q)
+        reached = right_hand.fingertip_frames(sol.q_array)
+        digits = list(targets)
+        pos, rot = tip_errors(
+            np.array([reached[d] for d in digits]), np.array([targets[d] for d in digits])
+        )
+        np.testing.assert_allclose([sol.tip_position_error[d] for d in digits], pos, atol=1e-9)
+        np.testing.assert_allclose([sol.tip_orientation_error[d] for d in digits], rot, atol=1e-7)
+        assert pos.max() > 1e-4 and rot.max() > 1e-3  # errors that the check can see

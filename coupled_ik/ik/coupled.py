@@ -364,8 +364,9 @@ class CoupledSolver(Solver):
             (self._robots[d], _as_index(self._q_offsets[d]), _as_index(self._digit_index[d]))
             for d in DIGITS
         ]
-        self._state_q: np.ndarray | None = None  # the robots' joints after the last solve
-        self._state_list: list[float] = []  # the same as a list (compared with q0 per frame)
+        # The robots' joints after the last solve, as an array and as a list (compared with
+        # q0 per frame), or None where unknown.
+        self._state: tuple[np.ndarray, list[float]] | None = None
         self._q_cache: np.ndarray | None = None  # the robots' joints, None after a change
         self.robot = _HandRobots(self._robots)
         self.T_world_palm = np.array(self._robots[DIGITS[0]].get_T_world_frame(naming.PALM_FRAME))
@@ -432,7 +433,6 @@ class CoupledSolver(Solver):
             prior.set_joints(dict.fromkeys(hand.digit_joints(d), 0.0))
             prior.configure(f"{d}_prior", "soft", self.w_rest)
             self._priors[d] = prior
-        self._digit_joint_names = {d: hand.digit_joints(d) for d in DIGITS}
         self._prior_joints = [
             (self._priors[d], [(n, hand.joint_names.index(n)) for n in hand.digit_joints(d)])
             for d in DIGITS
@@ -485,8 +485,8 @@ class CoupledSolver(Solver):
         if qvec is None:
             if self._prior_at_zero:
                 return
-            for d, prior in self._priors.items():
-                prior.set_joints(dict.fromkeys(self._digit_joint_names[d], 0.0))
+            for prior, joints in self._prior_joints:
+                prior.set_joints({name: 0.0 for name, _ in joints})
             self._prior_at_zero = True
             return
         values = qvec.tolist()
@@ -506,8 +506,7 @@ class CoupledSolver(Solver):
 
     def _remember_state(self, qvec: np.ndarray | None) -> None:
         """Where the robots are after a solve (None: unknown), for the next warm start."""
-        self._state_q = None if qvec is None else qvec.copy()
-        self._state_list = [] if qvec is None else qvec.tolist()
+        self._state = None if qvec is None else (qvec.copy(), qvec.tolist())
 
     def _get_q(self) -> np.ndarray:
         """The robots' joint angles (a new array); read once per change of the state."""
@@ -666,23 +665,23 @@ class CoupledSolver(Solver):
     ) -> Solution:
         t0 = time.perf_counter()
         targets = self._check_targets(targets)
-        state = self._state_q
+        state = self._state
         # A stream passes the last solution back: the robots are there already.
         at_state = (
             state is not None
             and isinstance(q0, np.ndarray)
-            and q0.shape == state.shape
-            and q0.tolist() == self._state_list
+            and q0.shape == state[0].shape
+            and q0.tolist() == state[1]
         )
         if at_state:
-            q0 = state
+            q0 = state[0]
         elif q0 is not None:
             q0 = self.hand.clip(self.hand.vector(q0))
-        self._state_q = None
+        self._state = None
         iterations, done = self._solve_q(targets, q0, True, at_state)
         qvec = self._get_q()
         self._remember_state(qvec)
-        values = self._state_list
+        values = self._state[1]
         coupling = {f: values[i_dip] - r * values[i_pip] for f, r, i_pip, i_dip in self._pairs}
         quality = self._quality_from_robot(qvec, targets)
         return self._solution(qvec, done, iterations, quality, t0, coupling)
@@ -725,7 +724,7 @@ class CoupledSolver(Solver):
         frames = [(self._robots[d].get_T_world_frame, self._tip_frames[d]) for d in digits]
         clip, lower, upper = np.clip, self.hand.lower, self.hand.upper
         pending, last = 0, None
-        self._state_q = None
+        self._state = None
         for i in range(n):
             if not valid[i]:
                 warm.gap()

@@ -10,7 +10,9 @@ What it measures, all through the public API (``solver.solve`` per frame, timed 
 1. The full hand (5 digits) on three scenarios: ``stream`` (a smooth free motion at 100 Hz,
    each frame warm-started from the previous solution), ``stream_noisy`` (the same with 1 mm
    and 2 deg of target noise per axis) and ``cold`` (independent random postures, every frame
-   from scratch). Variants: CoupledSolver (defaults, and with the coupling off), QPSolver,
+   from scratch). Variants: CoupledSolver (defaults; with the coupling off; the exact-target
+   configuration, no priors; and ``coupled_as_pink``, the estimator the pink peer implements,
+   for a like-for-like comparison), QPSolver,
    DLSSolver, real KDL (``ChainIkSolverPos_NR_JL`` and ``_LMA``, one chain per digit, in a
    worker process with Debian's numpy 1), pink (FrameTask + JointCouplingTask) and the
    closed-form AnalyticFingerSolver, per frame and vectorized over the whole batch (the floor).
@@ -53,6 +55,7 @@ if __package__ in (None, ""):  # run as a script: make the repository importable
 
 from benchmarks.meta import load_average, machine_info, machine_line, versions_line  # noqa: E402
 from benchmarks.peers.kdl import KDLPeer, kdl_available  # noqa: E402
+from benchmarks.peers.pink_peer import DEFAULT_COUPLING as PINK_COUPLING  # noqa: E402
 from benchmarks.peers.pink_peer import PinkSolver, pink_available  # noqa: E402
 from benchmarks.scenarios import random_postures, stream_postures  # noqa: E402
 from coupled_ik.compare import AnalyticBatchRunner, Comparison, Scenario, compare  # noqa: E402
@@ -105,6 +108,9 @@ def variants(hand: HandModel, with_kdl: bool, with_pink: bool) -> dict[str, Call
         "coupled_exact": lambda h: CoupledSolver(
             h, coupling=None, sigma_motion_deg=None, position_huber=None
         ),
+        # the estimator the pink peer implements (pink has no robust losses): a Gaussian
+        # coupling and a Gaussian position, the defaults otherwise (the temporal prior on)
+        "coupled_as_pink": lambda h: CoupledSolver(h, coupling=PINK_COUPLING, position_huber=None),
         "qp": QPSolver,
         "dls": DLSSolver,
     }
@@ -520,15 +526,26 @@ def targets(main: Comparison, e2e: list[dict]) -> list[tuple[str, str, str]]:
                     "met" if met else "not met",
                 )
             )
-    pink, c = _p50(main, "pink"), _p50(main, "coupled")
+    pink = _p50(main, "pink")
     if math.isfinite(pink):
-        out.append(
-            (
-                ">= 10x faster than pink (streaming, clean)",
-                f"p50 {c:,.0f} us vs {pink:,.0f} us: {pink / c:.1f}x",
-                "met" if pink >= 10 * c else "not met",
+        # Like for like: CoupledSolver on the estimator pink implements (its answers are
+        # pink's); then the defaults, a harder problem (robust losses) pink cannot express.
+        for variant, label, verdict in (
+            ("coupled_as_pink", "the same estimator (coupled_as_pink)", None),
+            ("coupled", "the defaults (robust losses pink has not)", "for reference"),
+        ):
+            c = _p50(main, variant)
+            if not math.isfinite(c):
+                continue
+            ok = "met" if pink >= 10 * c else "not met"
+            out.append(
+                (
+                    f">= 10x faster than pink (streaming, clean), {label}",
+                    f"p50 {c:,.0f} us vs {pink:,.0f} us: {pink / c:.1f}x; joint RMSE "
+                    f"{_rmse(main, variant):.2f} vs {_rmse(main, 'pink'):.2f} deg",
+                    verdict or ok,
+                )
             )
-        )
     big = [r for r in e2e if r["digits"] == len(DIGIT_ORDER)]
     if big:
         n = max(r["frames"] for r in big)

@@ -17,9 +17,11 @@ from conftest import sample_unique_postures
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.peers.kdl import KDLPeer, kdl_available  # noqa: E402
+from benchmarks.peers.pink_peer import DEFAULT_COUPLING as PINK_COUPLING  # noqa: E402
 from benchmarks.peers.pink_peer import PinkSolver, pink_available  # noqa: E402
+from coupled_ik import synth  # noqa: E402
 from coupled_ik.compare import Scenario, compare  # noqa: E402
-from coupled_ik.ik import Coupling  # noqa: E402
+from coupled_ik.ik import CoupledSolver, Coupling  # noqa: E402
 from coupled_ik.models.hand import HandModel  # noqa: E402
 from coupled_ik.models.naming import hand_joint  # noqa: E402
 from coupled_ik.models.transforms import make_T  # noqa: E402
@@ -159,3 +161,27 @@ def test_pink_respects_joint_limits(right_hand):
     assert not sol.converged
     assert np.all(sol.q_array >= right_hand.lower - 1e-9)
     assert np.all(sol.q_array <= right_hand.upper + 1e-9)
+
+
+@needs_pink
+def test_pink_solves_the_estimator_of_coupled_as_pink(right_hand):
+    # The speed benchmark's like-for-like pair: CoupledSolver with pink's problem (Gaussian
+    # coupling, Gaussian position) and the pink peer give the same joint angles on exact
+    # targets. This stretch of free motion takes the thumb through straight, where a warm
+    # start can cross onto its mirrored branch: without the peer's branch check (the same rule
+    # as CoupledSolver's) the two part by degrees.
+    q = synth.free_motion(right_hand, duration=6.0, rate=33.0, seed=1).q[85:115]
+    frames = [right_hand.fingertip_frames(x) for x in q]
+
+    def stream(solver):
+        prev, out = q[0], []
+        for f in frames:
+            prev = solver.solve(f, prev).q_array
+            out.append(prev)
+        return np.array(out)
+
+    ours = stream(CoupledSolver(right_hand, coupling=PINK_COUPLING, position_huber=None))
+    assert _err_deg(stream(PinkSolver(right_hand)), ours).max() < 0.05
+    unchecked = PinkSolver(right_hand)
+    unchecked._mirror_joints = {}
+    assert _err_deg(stream(unchecked), ours).max() > 2.0

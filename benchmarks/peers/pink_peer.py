@@ -13,7 +13,11 @@ The same estimator written with pink's own tasks, iterated to convergence per fr
   ``1/sigma_coupling`` (1/rad);
 - ``pink.PostureTask`` towards 0 with cost ``sqrt(regularization)``, and on warm starts,
   if ``sigma_motion_deg`` is set, one towards the previous frame;
-- joint limits: ``pink.limits.ConfigurationLimit`` (velocity limits off).
+- joint limits: ``pink.limits.ConfigurationLimit`` (velocity limits off);
+- CoupledSolver's branch check: a warm-started digit left on its mirrored branch (the thumb's
+  MCP negative) is re-seeded from the closed form and iterated again without the temporal
+  prior, and the result with the lower cost on the data is kept (the cost of
+  :meth:`coupled_ik.ik.QPSolver.cost`, CoupledSolver's objective without the prior).
 
 Each frame: ``v = solve_ik(configuration, tasks, dt=1, solver="proxqp")``, integrate, repeat
 until the largest joint step is below ``tolerance`` or ``max_iterations``. ProxQP gets the
@@ -34,7 +38,7 @@ import numpy as np
 
 from coupled_ik.errors import CoupledIKError, SolverError
 from coupled_ik.ik.analytic import AnalyticFingerSolver
-from coupled_ik.ik.base import Solution, Solver, Targets, seed_configuration
+from coupled_ik.ik.base import Solution, Solver, Targets, mirror_joints, seed_configuration
 from coupled_ik.ik.coupled import DEFAULT_SIGMA_MOTION_DEG, DEFAULT_TOLERANCE, Coupling
 from coupled_ik.models import naming
 from coupled_ik.models.hand import HandModel
@@ -159,6 +163,22 @@ class PinkSolver(Solver):
         self.limits = [ConfigurationLimit(model, config_limit_gain=config_limit_gain)]
         self._seed = seed_configuration(hand)
         self._analytic = AnalyticFingerSolver(hand) if hand.profile is not None else None
+        self._mirror_joints = mirror_joints(hand)
+        # The branch check's cost: CoupledSolver's objective on the data (no temporal prior),
+        # with this estimator's weights and its Gaussian losses.
+        from coupled_ik.ik.qp import QPSolver
+
+        self._data_cost = QPSolver(
+            hand,
+            coupling,
+            sigma_position_mm=sigma_position_mm,
+            sigma_orientation_deg=sigma_orientation_deg,
+            sigma_yaw_deg=sigma_yaw_deg,
+            sigma_roll_deg=sigma_roll_deg,
+            sigma_motion_deg=None,
+            position_huber=None,
+            regularization=regularization,
+        ).cost
 
     def _full(self, qvec: np.ndarray) -> np.ndarray:
         q = self._q_full.copy()
@@ -170,7 +190,7 @@ class PinkSolver(Solver):
     ) -> Solution:
         t0 = time.perf_counter()
         targets = self._check_targets(targets)
-        pink, pin = self._pink, self._pin
+        pin = self._pin
         tasks = []
         for d, T in targets.items():
             T_world = self.T_world_palm * pin.SE3(T[:3, :3].copy(), T[:3, 3].copy())
@@ -191,6 +211,34 @@ class PinkSolver(Solver):
                 self.motion_task.set_target(self._full(q))
                 tasks.append(self.motion_task)
             n_max = self.max_iterations
+        qvec, iterations, done = self._iterate(q, tasks, n_max)
+        if q0 is not None and self._analytic is not None:
+            # CoupledSolver's branch check (CoupledSolver._unmirror), the same rule.
+            mirrored = [d for d, i in self._mirror_joints.items() if d in targets and qvec[i] < 0]
+            if mirrored:
+                seed = qvec.copy()
+                for d in mirrored:
+                    seed[self._digit_index[d]] = self._analytic.solve_digit(d, targets[d])[0][0]
+                no_prior = [t for t in tasks if t is not self.motion_task]
+                q2, n2, done2 = self._iterate(seed, no_prior, self.max_iterations)
+                iterations += n2
+                if self._data_cost(targets, q2) < self._data_cost(targets, qvec):
+                    qvec, done = q2, done2
+        pos, rot, lim = self._quality(qvec, targets)
+        coupling = {}
+        if self.coupling is not None:
+            index = self.hand.joint_names.index
+            for f, r in self.coupling.ratios().items():
+                coupling[f] = float(
+                    qvec[index(naming.hand_joint(f, "distal"))]
+                    - r * qvec[index(naming.hand_joint(f, "middle"))]
+                )
+        return self._solution(qvec, done, iterations, (pos, rot, lim), t0, coupling)
+
+    def _iterate(self, q: np.ndarray, tasks: list, n_max: int) -> tuple[np.ndarray, int, bool]:
+        """pink's IK steps from ``q`` until the largest joint step is below the tolerance:
+        the joint angles, the steps taken and whether it converged."""
+        pink = self._pink
         config = pink.Configuration(self.model, self.data, self._full(q), copy_data=False)
         done = False
         iterations = 0
@@ -212,17 +260,7 @@ class PinkSolver(Solver):
             if np.max(np.abs(v)) < self.tolerance:
                 done = True
                 break
-        qvec = self.hand.clip(np.array(config.q[self._q_index]))
-        pos, rot, lim = self._quality(qvec, targets)
-        coupling = {}
-        if self.coupling is not None:
-            index = self.hand.joint_names.index
-            for f, r in self.coupling.ratios().items():
-                coupling[f] = float(
-                    qvec[index(naming.hand_joint(f, "distal"))]
-                    - r * qvec[index(naming.hand_joint(f, "middle"))]
-                )
-        return self._solution(qvec, done, iterations, (pos, rot, lim), t0, coupling)
+        return self.hand.clip(np.array(config.q[self._q_index])), iterations, done
 
 
 __all__ = ["INSTALL_HINT", "PinkSolver", "pink_available"]

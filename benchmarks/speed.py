@@ -325,6 +325,76 @@ def coupled_what_if(hand, size, seed) -> tuple[Comparison, list[dict]]:
     return table, steps
 
 
+def placo_floor(hand, size, seed) -> dict:
+    """What-if 3: the exact-target configuration through ``solver.solve`` against the PlaCo calls
+    of the same solves alone, on the clean stream.
+
+    The PlaCo calls alone: per frame, the fingertip targets set on the tasks, each digit's QP
+    steps (``ik.solve(True)`` and ``update_kinematics``) until its largest step is below the
+    tolerance, the joint angles and the fingertip frames read back; the branch check only where
+    a digit is on its mirrored branch (rare). No target checks, no fingertip errors, no
+    ``Solution``: the floor of any Python loop over CoupledSolver's per-digit PlaCo problems.
+    Both runs are interleaved ``repeats`` times; the joint angles of the two are compared (the
+    same iterations).
+    """
+    q = stream_postures(hand, size["stream"], seed=seed)
+    frames = [hand.fingertip_frames(x) for x in q]
+    make = variants(hand, False, False)["coupled_exact"]
+    n, clock = len(frames), time.perf_counter
+    full_t, bare_t = np.full((size["repeats"], n), np.nan), np.full((size["repeats"], n), np.nan)
+    q_full = np.full((n, len(hand.joint_names)), np.nan)
+    q_bare = q_full.copy()
+    for r in range(size["repeats"]):
+        solver, prev = make(hand), q[0]
+        for i, f in enumerate(frames):
+            t0 = clock()
+            sol = solver.solve(f, prev)
+            full_t[r, i] = clock() - t0
+            prev = q_full[i] = sol.q_array
+        bare = make(hand)
+        bare._set_q(q[0])
+        bare._configure(frozenset(DIGIT_ORDER), with_orientation=True, motion=False)
+        to_world = bare.T_world_palm if bare._T_palm_world is not None else None
+        tol, n_max = bare.tolerance, bare.max_iterations
+        digits = [
+            (d, bare._pos_tasks[d], bare._ori_tasks[d], bare._iks[d], bare._robots[d])
+            for d in DIGIT_ORDER
+        ]
+        tips = [bare._tip_getters[d] for d in DIGIT_ORDER]
+        mirror = [
+            (bare._robots[d], bare._robots[d].get_joint_offset(hand.joint_names[i]))
+            for d, i in bare._mirror_joints.items()
+        ]
+        for i, f in enumerate(frames):
+            t0 = clock()
+            for d, position, orientation, ik, robot in digits:
+                T = f[d] if to_world is None else to_world @ f[d]
+                position.target_world = T[:3, 3]
+                R = T[:3, :3]
+                for task in orientation:
+                    task.R_world_frame = R
+                for _ in range(n_max):
+                    dq = ik.solve(True)
+                    robot.update_kinematics()
+                    if abs(dq).max() < tol:
+                        break
+            if any(robot.state.q.item(at) < 0.0 for robot, at in mirror):
+                bare._q_cache = None  # the branch check, as in solve (rare: p50 unaffected)
+                bare._unmirror(f, None, True)
+            _joints = [robot.state.q for *_, robot in digits]
+            _tips = [get(frame) for get, frame in tips]
+            bare_t[r, i] = clock() - t0
+            bare._q_cache = None
+            q_bare[i] = bare._get_q()
+    return {
+        "solve_p50_us": float(np.median(np.median(full_t, axis=0)) * 1e6),
+        "placo_calls_p50_us": float(np.median(np.median(bare_t, axis=0)) * 1e6),
+        "max_joint_difference_deg": float(np.degrees(np.abs(q_full - q_bare).max())),
+        "frames": n,
+        "repeats": size["repeats"],
+    }
+
+
 def _whole_hand_qp(solver: CoupledSolver, frame):
     """One PlaCo KinematicsSolver for all 20 joints with CoupledSolver's tasks and weights."""
     import placo
@@ -595,7 +665,7 @@ def _table(rows: list[dict], columns) -> str:
 
 
 def write_report(
-    path_md: Path, meta: dict, main: Comparison, digits, frames, prof, what_if, steps, e2e
+    path_md: Path, meta: dict, main: Comparison, digits, frames, prof, what_if, steps, floor, e2e
 ) -> None:
     out = []
     w = out.append
@@ -712,6 +782,20 @@ def write_report(
     w("| problem | tasks | us per bare step |\n|---|---|---|\n")
     for r in steps:
         w(f"| {r['problem']} | {r['tasks']} | {r['bare_step_us']:.1f} |\n")
+    w(
+        "\nWhat-if 3, the PlaCo calls alone (the exact-target configuration, clean stream, "
+        f"{floor['frames']} frames, median of {floor['repeats']} interleaved runs): per frame "
+        "the targets set on the tasks, each digit's QP steps to the same tolerance, the joint "
+        "angles and fingertip frames read back (the branch check only on the rare frames that "
+        "need it); no target checks, fingertip errors or `Solution`. It is the floor of any "
+        "Python loop over CoupledSolver's per-digit PlaCo problems.\n\n"
+        "| | p50 us per frame |\n|---|---|\n"
+        f"| `solver.solve` (the exact-target configuration) | {floor['solve_p50_us']:.0f} |\n"
+        f"| the PlaCo calls alone | {floor['placo_calls_p50_us']:.0f} |\n"
+        f"| KDL NR_JL (from the table above) | {_p50(main, KDL_REF):.0f} |\n\n"
+        "The two CoupledSolver runs give the same joint angles to "
+        f"{floor['max_joint_difference_deg']:.2g} deg.\n"
+    )
     if e2e:
         w("\n## `coupled-ik solve` end to end (subprocess, I/O included)\n\n")
         w(
@@ -779,6 +863,7 @@ def run(argv: list[str] | None = None) -> dict:
     frames = frames_table(hand, vs, size, args.seed)
     prof = profile_coupled(hand, size, args.seed)
     what_if, steps = coupled_what_if(hand, size, args.seed)
+    floor = placo_floor(hand, size, args.seed)
     import tempfile
 
     with tempfile.TemporaryDirectory(prefix="coupled_ik_speed_") as tmp:
@@ -815,11 +900,14 @@ def run(argv: list[str] | None = None) -> dict:
         "coupled_profile_s_per_frame": prof,
         "coupled_what_if_tolerance": json.loads(what_if.to_json())["rows"],
         "coupled_what_if_bare_step": steps,
+        "coupled_what_if_placo_floor": floor,
         "end_to_end": e2e,
         "targets": [{"target": t, "measured": m, "status": ok} for t, m, ok in targets(main, e2e)],
     }
     (out_dir / f"{stem}.json").write_text(json.dumps(data, indent=2) + "\n")
-    write_report(out_dir / f"{stem}.md", meta, main, digits, frames, prof, what_if, steps, e2e)
+    write_report(
+        out_dir / f"{stem}.md", meta, main, digits, frames, prof, what_if, steps, floor, e2e
+    )
     return data
 
 

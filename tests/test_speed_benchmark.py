@@ -62,6 +62,9 @@ def test_quick_run_profiles_the_coupled_solver(quick_run):
     assert steps["whole hand, one QP (20 joints)"]["tasks"] == 25
     assert prof["digit_steps_per_frame"] >= prof["iterations_per_frame"]
     assert prof["batch path (solve_trajectory), total"] > 0
+    floor = data["coupled_what_if_placo_floor"]
+    assert floor["max_joint_difference_deg"] < 1e-9  # the PlaCo calls alone: the same solves
+    assert floor["solve_p50_us"] > 0 and floor["placo_calls_p50_us"] > 0
 
 
 def test_quick_run_times_the_command_end_to_end(quick_run):

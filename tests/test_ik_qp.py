@@ -9,7 +9,7 @@ import pytest
 from conftest import sample_unique_postures
 from scipy.spatial.transform import Rotation
 
-from coupled_ik import CoupledIKError, SolverError
+from coupled_ik import CoupledIKError, SolverError, synth
 from coupled_ik.ik import CoupledSolver, Coupling
 from coupled_ik.ik.qp import QPSolver
 from coupled_ik.models.hand import HandModel
@@ -81,6 +81,38 @@ def test_same_answers_as_coupled_solver_on_noisy_targets(right_hand, coupling):
                 assert _diff_deg(a, b) < SAME_DEG
     assert finished >= 0.75 * compared
     assert qp_finished >= 0.75 * compared
+
+
+@pytest.mark.parametrize("backend", ["placo", "proxqp"])
+def test_the_branch_check_leaves_the_other_digits_as_they_are(right_hand, backend):
+    # In this stretch of free motion the thumb passes through straight and a warm start
+    # leaves it on its mirrored branch; the branch check re-solves it (4 deg closer to the
+    # truth here). The digits share no joint, so the long fingers must come out exactly as
+    # when the thumb is not targeted at all: the re-solve is the thumb's alone (it once
+    # re-iterated every digit without the temporal prior, moving the little finger 6 deg).
+    q = synth.free_motion(right_hand, duration=6.0, rate=33.0, seed=1).q[85:115]
+    frames = [right_hand.fingertip_frames(x) for x in q]
+
+    def make():
+        if backend == "placo":
+            return CoupledSolver(right_hand)
+        return QPSolver(right_hand, tolerance=1e-3)
+
+    def stream(solver, digits):
+        prev, out = q[0], []
+        for f in frames:
+            prev = solver.solve({d: f[d] for d in digits}, prev).q_array
+            out.append(prev)
+        return np.degrees(np.array(out))
+
+    fingers = ["index", "middle", "ring", "little"]
+    hand_q = stream(make(), [*fingers, "thumb"])
+    long = [i for i, n in enumerate(right_hand.joint_names) if not n.startswith("thumb")]
+    np.testing.assert_allclose(hand_q[:, long], stream(make(), fingers)[:, long], atol=1e-6)
+    unchecked = make()
+    unchecked._mirror_joints = {}  # the check matters in this stretch
+    thumb = [right_hand.joint_names.index(n) for n in right_hand.digit_joints("thumb")]
+    assert np.abs(hand_q[:, thumb] - stream(unchecked, [*fingers, "thumb"])[:, thumb]).max() > 2
 
 
 def test_joint_limits_hold_and_unreachable_is_flagged(right_hand):

@@ -16,8 +16,9 @@ The same estimator written with pink's own tasks, iterated to convergence per fr
 - joint limits: ``pink.limits.ConfigurationLimit`` (velocity limits off);
 - CoupledSolver's branch check: a warm-started digit left on its mirrored branch (the thumb's
   MCP negative) is re-seeded from the closed form and iterated again without the temporal
-  prior, and the result with the lower cost on the data is kept (the cost of
-  :meth:`coupled_ik.ik.QPSolver.cost`, CoupledSolver's objective without the prior).
+  prior, and of its two results the one with the lower cost on its data is kept (the cost of
+  :meth:`coupled_ik.ik.QPSolver.cost`, CoupledSolver's objective without the prior); the
+  other digits stay as they were.
 
 Each frame: ``v = solve_ik(configuration, tasks, dt=1, solver="proxqp")``, integrate, repeat
 until the largest joint step is below ``tolerance`` or ``max_iterations``. ProxQP gets the
@@ -222,8 +223,14 @@ class PinkSolver(Solver):
                 no_prior = [t for t in tasks if t is not self.motion_task]
                 q2, n2, done2 = self._iterate(seed, no_prior, self.max_iterations)
                 iterations += n2
-                if self._data_cost(targets, q2) < self._data_cost(targets, qvec):
-                    qvec, done = q2, done2
+                # those digits' joints from the re-solve, the others' as they were (the
+                # problem is block diagonal), compared on those digits' data
+                own = {d: targets[d] for d in mirrored}
+                kept = qvec.copy()
+                for d in mirrored:
+                    kept[self._digit_index[d]] = q2[self._digit_index[d]]
+                if self._data_cost(own, kept) < self._data_cost(own, qvec):
+                    qvec, done = kept, done2
         pos, rot, lim = self._quality(qvec, targets)
         coupling = {}
         if self.coupling is not None:

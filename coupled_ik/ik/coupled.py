@@ -454,7 +454,8 @@ class CoupledSolver(Solver):
         if key == self._active:
             return
         # Per digit, what a QP step needs: its solver, its robot, the Huber-reweighted position
-        # task ([task, name, weight], targeted digits only) and the IRLS coupling (or None).
+        # task ([task, name, weight], targeted digits only), the IRLS coupling (or None) and
+        # the digit's name.
         huber = self._pos_knee is not None
         gears = self._reweight or {}
         self._steps = [
@@ -465,6 +466,7 @@ class CoupledSolver(Solver):
                 if huber and d in digits
                 else None,
                 gears.get(d),
+                d,
             )
             for d in DIGITS
         ]
@@ -517,9 +519,10 @@ class CoupledSolver(Solver):
             self._q_cache = q
         return self._q_cache.copy()
 
-    def _iterate(self, n: int) -> tuple[int, bool]:
-        """Up to ``n`` QP steps of each digit, until each digit's largest step is below the
-        tolerance. Returns the steps of the slowest digit and whether all converged."""
+    def _iterate(self, n: int, steps: list[tuple] | None = None) -> tuple[int, tuple[str, ...]]:
+        """Up to ``n`` QP steps of each digit (of ``steps``, default all: records of
+        :meth:`_configure`), until each digit's largest step is below the tolerance. Returns
+        the steps of the slowest digit and the digits that did not converge."""
         tol = self.tolerance
         tol2 = tol * tol
         self._q_cache = None  # the steps move the robots
@@ -532,7 +535,7 @@ class CoupledSolver(Solver):
         # [step, coupling residual]: the residual at the current posture, followed through
         # the steps (dq adds to the revolute joints) instead of read back from the robot.
         active = []
-        for step in self._steps:
+        for step in self._steps if steps is None else steps:
             gear = step[3]
             if gear is None:
                 active.append([step, 0.0])
@@ -542,7 +545,7 @@ class CoupledSolver(Solver):
         for i in range(1, n + 1):
             remaining = []
             for entry in active:
-                (ik, robot, pos, gear), e = entry
+                (ik, robot, pos, gear, _), e = entry
                 if pos is not None:  # Huber IRLS: the residual at the current posture
                     pos[0].update()
                     a = pos[0].error_norm()
@@ -569,9 +572,9 @@ class CoupledSolver(Solver):
                 if s2 >= tol2 and (s2 >= tol2 * dq.size or abs(dq).max() >= tol):
                     remaining.append(entry)
             if not remaining:
-                return i, True
+                return i, ()
             active = remaining
-        return n, False
+        return n, tuple(step[4] for step, _ in active)
 
     def _quality_from_robot(self, qvec, targets):
         # The robot's kinematics are current after the last step: read the frames from it.
@@ -622,42 +625,54 @@ class CoupledSolver(Solver):
                 cost += self.coupling.cost(float(qvec[i_dip] - r * qvec[i_pip]))
         return cost
 
-    def _unmirror(self, targets, q_prior: np.ndarray | None, done: bool) -> tuple[int, bool]:
+    def _unmirror(
+        self, targets, q_prior: np.ndarray | None, left: tuple[str, ...]
+    ) -> tuple[int, tuple[str, ...]]:
         """Re-solve digits that a warm start left on the mirrored branch; keep the better.
 
         Where a digit's middle joint may go negative (the thumb's MCP), a warm start through
         the straight digit can cross onto the mirrored two-link branch (MCP negative, CMC and
         IP compensating); the joint limit then holds it there for the rest of a stream, even
         on exact targets (measured: benchmarks/accuracy.py, thumb MCP RMSE 13 deg without
-        noise). Such digits are re-seeded from the closed form (the positive branch) and
-        iterated again; the result with the lower objective is kept.
+        noise). Such a digit is re-seeded from the closed form (the positive branch) and
+        iterated again, alone; of its two results the one with the lower objective on that
+        digit is kept. The other digits are not touched (the problem is block diagonal).
+
+        Args:
+            targets: the checked targets.
+            q_prior: the motion prior's target, or None without one.
+            left: the digits that did not converge (from :meth:`_iterate`).
 
         Returns:
-            The extra QP steps and the convergence flag of the kept result.
+            The extra QP steps and the digits that did not converge in the kept result.
         """
         if self._analytic is None or not self._mirror_joints:
-            return 0, done
+            return 0, left
         q = self._get_q()
         mirrored = [d for d, i in self._mirror_joints.items() if d in targets and q[i] < 0.0]
         if not mirrored:
-            return 0, done
+            return 0, left
         # The branches are compared on the data (and the rest regularization) alone: a motion
         # prior towards the previous frame favours the branch the stream is on, right or
         # wrong, and would hold a digit on the mirrored branch for as long as it moves
         # slowly. The re-solve runs without it for the same reason.
-        cost = self._cost_from_robot(targets, None)
+        own = {d: targets[d] for d in mirrored}
+        cost = self._cost_from_robot(own, None)
         seed = q.copy()
         for d in mirrored:
             seed[self._digit_index[d]] = self._analytic.solve_digit(d, targets[d])[0][0]
-        if q_prior is not None:
-            self._set_prior(None)
-            self._configure(frozenset(targets), with_orientation=True, motion=False)
+            if q_prior is not None:  # this digit's joints task back to the rest prior
+                self._priors[d].set_joints(dict.fromkeys(self.hand.digit_joints(d), 0.0))
+                self._priors[d].configure(f"{d}_prior", "soft", self.w_rest)
+                self._prior_at_zero = False  # the other digits' stay at the motion prior
+                self._active = None  # the next _configure sets every digit's weights again
         self._set_q(seed)
-        n, done2 = self._iterate(self.max_iterations)
-        if self._cost_from_robot(targets, None) < cost:
-            return n, done2
+        steps = [step for step in self._steps if step[4] in own]
+        n, left2 = self._iterate(self.max_iterations, steps)
+        if self._cost_from_robot(own, None) < cost:
+            return n, tuple(d for d in left if d not in mirrored) + left2
         self._set_q(q)
-        return n, done
+        return n, left
 
     # -- solving ---------------------------------------------------------------------------
     def solve(
@@ -800,18 +815,18 @@ class CoupledSolver(Solver):
                 self._configure(digits, with_orientation=False, motion=False)
                 iterations, _ = self._iterate(8)
             self._configure(digits, with_orientation=True, motion=False)
-            n, done = self._iterate(2 * self.max_iterations)
+            n, left = self._iterate(2 * self.max_iterations)
         else:
             if not at_state:
                 self._set_q(qv)
             motion = self.w_motion is not None
             self._set_prior(qv if motion else None)
             self._configure(digits, with_orientation=True, motion=motion)
-            n, done = self._iterate(self.max_iterations)
-            n2, done = self._unmirror(targets, qv if motion else None, done)
+            n, left = self._iterate(self.max_iterations)
+            n2, left = self._unmirror(targets, qv if motion else None, left)
             n += n2
         iterations += n
-        return iterations, done
+        return iterations, not left
 
 
 def _as_index(indices: np.ndarray) -> slice | np.ndarray:

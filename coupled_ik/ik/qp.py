@@ -488,8 +488,10 @@ class QPSolver(Solver):
     ) -> tuple[np.ndarray, int, bool]:
         """CoupledSolver's branch check: digits left on the mirrored branch (middle joint
         negative) are re-seeded from the closed form and iterated without the motion prior;
-        the result with the lower cost on the data (no prior) is kept. Returns the joint
-        angles, the extra steps and the convergence flag."""
+        of each such digit's two results the one with the lower cost on the data (no prior)
+        is kept, the other digits stay as they are. The problem is block diagonal (the digits
+        share no joint), so the re-solved digits' joints are those of a re-solve of each
+        digit alone. Returns the joint angles, the extra steps and the convergence flag."""
         if self._analytic is None:
             return q, 0, done
         mirrored = [d for d, i in self._mirror_joints.items() if d in targets and q[i] < 0.0]
@@ -499,8 +501,12 @@ class QPSolver(Solver):
         for d in mirrored:
             seed[self._digit_index[d]] = self._analytic.solve_digit(d, targets[d])[0][0]
         q2, n, done2 = self._iterate(targets, seed, None, True, self.max_iterations)
-        if self._data_cost(targets, q2) < self._data_cost(targets, q):
-            return q2, n, done2
+        own = {d: targets[d] for d in mirrored}
+        kept = q.copy()
+        for d in mirrored:
+            kept[self._digit_index[d]] = q2[self._digit_index[d]]
+        if self._data_cost(own, kept) < self._data_cost(own, q):
+            return kept, n, done2
         return q, n, done
 
     def _data_cost(self, targets: dict[str, np.ndarray], q: np.ndarray) -> float:

@@ -325,7 +325,7 @@ def coupled_what_if(hand, size, seed) -> tuple[Comparison, list[dict]]:
     return table, steps
 
 
-def placo_floor(hand, size, seed) -> dict:
+def placo_floor(hand, size, seed, q: np.ndarray | None = None) -> dict:
     """What-if 3: the exact-target configuration through ``solver.solve`` against the PlaCo calls
     of the same solves alone, on the clean stream.
 
@@ -335,9 +335,10 @@ def placo_floor(hand, size, seed) -> dict:
     a digit is on its mirrored branch (rare). No target checks, no fingertip errors, no
     ``Solution``: the floor of any Python loop over CoupledSolver's per-digit PlaCo problems.
     Both runs are interleaved ``repeats`` times; the joint angles of the two are compared (the
-    same iterations).
+    same iterations). ``q``: the stream's postures (default: the benchmark's clean stream).
     """
-    q = stream_postures(hand, size["stream"], seed=seed)
+    if q is None:
+        q = stream_postures(hand, size["stream"], seed=seed)
     frames = [hand.fingertip_frames(x) for x in q]
     make = variants(hand, False, False)["coupled_exact"]
     n, clock = len(frames), time.perf_counter
@@ -380,7 +381,7 @@ def placo_floor(hand, size, seed) -> dict:
                         break
             if any(robot.state.q.item(at) < 0.0 for robot, at in mirror):
                 bare._q_cache = None  # the branch check, as in solve (rare: p50 unaffected)
-                bare._unmirror(f, None, True)
+                bare._unmirror(f, None, ())
             _joints = [robot.state.q for *_, robot in digits]
             _tips = [get(frame) for get, frame in tips]
             bare_t[r, i] = clock() - t0

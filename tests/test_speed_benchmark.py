@@ -15,6 +15,8 @@ sys.path.insert(0, str(ROOT))
 from benchmarks import speed  # noqa: E402
 from benchmarks.peers.kdl import kdl_available  # noqa: E402
 from benchmarks.peers.pink_peer import pink_available  # noqa: E402
+from benchmarks.scenarios import stream_postures  # noqa: E402
+from coupled_ik.ik import CoupledSolver  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -65,6 +67,25 @@ def test_quick_run_profiles_the_coupled_solver(quick_run):
     floor = data["coupled_what_if_placo_floor"]
     assert floor["max_joint_difference_deg"] < 1e-9  # the PlaCo calls alone: the same solves
     assert floor["solve_p50_us"] > 0 and floor["placo_calls_p50_us"] > 0
+
+
+def test_the_placo_floor_takes_the_same_steps_through_a_branch_check(right_hand, monkeypatch):
+    # The benchmark's stream starts at the flat hand, where the exact-target configuration
+    # leaves the thumb on its mirrored branch and its branch check re-solves it: the PlaCo
+    # calls alone must still give solve's joint angles.
+    resolved = []
+    unmirror = CoupledSolver._unmirror
+
+    def counted(self, *args):
+        steps, left = unmirror(self, *args)
+        resolved.append(steps)
+        return steps, left
+
+    monkeypatch.setattr(CoupledSolver, "_unmirror", counted)
+    q = stream_postures(right_hand, 2000, seed=0)[:20]
+    floor = speed.placo_floor(right_hand, {"repeats": 1}, 0, q=q)
+    assert floor["frames"] == 20 and any(resolved)
+    assert floor["max_joint_difference_deg"] < 1e-9
 
 
 def test_quick_run_times_the_command_end_to_end(quick_run):

@@ -11,6 +11,9 @@ from scipy.spatial.transform import Rotation
 
 from coupled_ik import CoupledIKError, SolverError, synth
 from coupled_ik.ik import CoupledSolver, Coupling
+from coupled_ik.ik import coupled as coupled_module
+from coupled_ik.ik import qp as qp_module
+from coupled_ik.ik.base import BRANCH_MARGIN
 from coupled_ik.ik.qp import QPSolver
 from coupled_ik.models.hand import HandModel
 from coupled_ik.models.transforms import make_T
@@ -113,6 +116,35 @@ def test_the_branch_check_leaves_the_other_digits_as_they_are(right_hand, backen
     unchecked._mirror_joints = {}  # the check matters in this stretch
     thumb = [right_hand.joint_names.index(n) for n in right_hand.digit_joints("thumb")]
     assert np.abs(hand_q[:, thumb] - stream(unchecked, [*fingers, "thumb"])[:, thumb]).max() > 2
+
+
+@pytest.mark.parametrize("backend", ["placo", "proxqp"])
+def test_the_branch_check_keeps_the_positive_branch_when_the_data_cannot_tell(
+    right_hand, backend, monkeypatch
+):
+    # The speed benchmark's stream (this motion) starts at the flat hand; on exact targets the
+    # warm start puts the thumb on its mirrored branch, which reaches the fingertip pose exactly
+    # too. The data cannot tell the two apart, and the rest regularization alone favours the
+    # mirrored one (smaller angles): without the tie-break margin it was kept, 8.5 deg off.
+    q = synth.free_motion(right_hand, duration=19.99, rate=100.0, seed=0).q[:20]
+    exact = dict(coupling=None, sigma_motion_deg=None, position_huber=None)
+
+    def thumb_error(margin):
+        monkeypatch.setattr(coupled_module, "BRANCH_MARGIN", margin)
+        monkeypatch.setattr(qp_module, "BRANCH_MARGIN", margin)
+        if backend == "placo":
+            solver = CoupledSolver(right_hand, **exact)
+        else:
+            solver = QPSolver(right_hand, tolerance=1e-3, **exact)
+        prev, worst = q[0], 0.0
+        thumb = [right_hand.joint_names.index(n) for n in right_hand.digit_joints("thumb")]
+        for x in q:
+            prev = solver.solve(right_hand.fingertip_frames(x), prev).q_array
+            worst = max(worst, float(np.degrees(np.abs(prev - x)[thumb]).max()))
+        return worst
+
+    assert thumb_error(BRANCH_MARGIN) < 0.1
+    assert thumb_error(0.0) > 2.0
 
 
 def test_joint_limits_hold_and_unreachable_is_flagged(right_hand):

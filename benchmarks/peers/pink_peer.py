@@ -16,9 +16,9 @@ The same estimator written with pink's own tasks, iterated to convergence per fr
 - joint limits: ``pink.limits.ConfigurationLimit`` (velocity limits off);
 - CoupledSolver's branch check: a warm-started digit left on its mirrored branch (the thumb's
   MCP negative) is re-seeded from the closed form and iterated again without the temporal
-  prior, and of its two results the one with the lower cost on its data is kept (the cost of
-  :meth:`coupled_ik.ik.QPSolver.cost`, CoupledSolver's objective without the prior); the
-  other digits stay as they were.
+  prior, and the re-solve is kept unless the mirrored result's cost on that digit's data (the
+  cost of :meth:`coupled_ik.ik.QPSolver.cost`, CoupledSolver's objective without the prior) is
+  lower by more than ``BRANCH_MARGIN``; the other digits stay as they were.
 
 Each frame: ``v = solve_ik(configuration, tasks, dt=1, solver="proxqp")``, integrate, repeat
 until the largest joint step is below ``tolerance`` or ``max_iterations``. ProxQP gets the
@@ -39,7 +39,14 @@ import numpy as np
 
 from coupled_ik.errors import CoupledIKError, SolverError
 from coupled_ik.ik.analytic import AnalyticFingerSolver
-from coupled_ik.ik.base import Solution, Solver, Targets, mirror_joints, seed_configuration
+from coupled_ik.ik.base import (
+    BRANCH_MARGIN,
+    Solution,
+    Solver,
+    Targets,
+    mirror_joints,
+    seed_configuration,
+)
 from coupled_ik.ik.coupled import DEFAULT_SIGMA_MOTION_DEG, DEFAULT_TOLERANCE, Coupling
 from coupled_ik.models import naming
 from coupled_ik.models.hand import HandModel
@@ -229,7 +236,7 @@ class PinkSolver(Solver):
                 kept = qvec.copy()
                 for d in mirrored:
                     kept[self._digit_index[d]] = q2[self._digit_index[d]]
-                if self._data_cost(own, kept) < self._data_cost(own, qvec):
+                if self._data_cost(own, kept) < self._data_cost(own, qvec) + BRANCH_MARGIN:
                     qvec, done = kept, done2
         pos, rot, lim = self._quality(qvec, targets)
         coupling = {}

@@ -301,6 +301,16 @@ def deg(x: float) -> float:
     return x * math.pi / 180.0
 
 
+BRANCH_MARGIN = 1.0
+"""The branch check's tie-break (dimensionless cost, ``sum w r^2``): a digit's mirrored-branch
+solution is kept over the closed-form (positive) branch's only if its cost on the data is lower
+by more than this, one unit of chi-square. On exact targets near a straight digit both branches
+reach the fingertip pose exactly, and what is left to compare is rounding and the rest
+regularization, which favours whichever branch has the smaller angles: the mirrored one, an
+artifact of the warm start, was kept that way (measured: the speed benchmark's stream, thumb
+errors up to 8.5 deg for 14 frames)."""
+
+
 def mirror_joints(hand: HandModel) -> dict[str, int]:
     """Per digit whose middle joint may go negative (the thumb's MCP, -4.4 deg on the default
     hand), that joint's index: a warm start through the straight digit can cross onto the

@@ -36,6 +36,7 @@ import placo
 from coupled_ik.errors import CoupledIKError, SolverError
 from coupled_ik.ik.analytic import AnalyticFingerSolver
 from coupled_ik.ik.base import (
+    BRANCH_MARGIN,
     PROGRESS_EVERY,
     Solution,
     Solver,
@@ -635,8 +636,10 @@ class CoupledSolver(Solver):
         IP compensating); the joint limit then holds it there for the rest of a stream, even
         on exact targets (measured: benchmarks/accuracy.py, thumb MCP RMSE 13 deg without
         noise). Such a digit is re-seeded from the closed form (the positive branch) and
-        iterated again, alone; of its two results the one with the lower objective on that
-        digit is kept. The other digits are not touched (the problem is block diagonal).
+        iterated again, alone; the re-solve is kept unless the mirrored result's objective on
+        that digit is lower by more than :data:`~coupled_ik.ik.base.BRANCH_MARGIN` (where the
+        data cannot tell the branches apart, the positive one). The other digits are not
+        touched (the problem is block diagonal).
 
         Args:
             targets: the checked targets.
@@ -669,7 +672,7 @@ class CoupledSolver(Solver):
         self._set_q(seed)
         steps = [step for step in self._steps if step[4] in own]
         n, left2 = self._iterate(self.max_iterations, steps)
-        if self._cost_from_robot(own, None) < cost:
+        if self._cost_from_robot(own, None) < cost + BRANCH_MARGIN:
             return n, tuple(d for d in left if d not in mirrored) + left2
         self._set_q(q)
         return n, left

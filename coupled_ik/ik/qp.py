@@ -49,7 +49,14 @@ import pinocchio as pin
 
 from coupled_ik.errors import CoupledIKError, SolverError
 from coupled_ik.ik.analytic import AnalyticFingerSolver
-from coupled_ik.ik.base import Solution, Solver, Targets, mirror_joints, seed_configuration
+from coupled_ik.ik.base import (
+    BRANCH_MARGIN,
+    Solution,
+    Solver,
+    Targets,
+    mirror_joints,
+    seed_configuration,
+)
 from coupled_ik.ik.coupled import (
     DEFAULT_COUPLING,
     DEFAULT_POSITION_HUBER,
@@ -488,8 +495,9 @@ class QPSolver(Solver):
     ) -> tuple[np.ndarray, int, bool]:
         """CoupledSolver's branch check: digits left on the mirrored branch (middle joint
         negative) are re-seeded from the closed form and iterated without the motion prior;
-        of each such digit's two results the one with the lower cost on the data (no prior)
-        is kept, the other digits stay as they are. The problem is block diagonal (the digits
+        the re-solve is kept unless the mirrored result's cost on those digits' data (no
+        prior) is lower by more than :data:`~coupled_ik.ik.base.BRANCH_MARGIN`; the other
+        digits stay as they are. The problem is block diagonal (the digits
         share no joint), so the re-solved digits' joints are those of a re-solve of each
         digit alone. Returns the joint angles, the extra steps and the convergence flag."""
         if self._analytic is None:
@@ -505,7 +513,7 @@ class QPSolver(Solver):
         kept = q.copy()
         for d in mirrored:
             kept[self._digit_index[d]] = q2[self._digit_index[d]]
-        if self._data_cost(own, kept) < self._data_cost(own, q):
+        if self._data_cost(own, kept) < self._data_cost(own, q) + BRANCH_MARGIN:
             return kept, n, done2
         return q, n, done
 

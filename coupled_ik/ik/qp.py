@@ -497,9 +497,9 @@ class QPSolver(Solver):
         negative) are re-seeded from the closed form and iterated without the motion prior;
         the re-solve is kept unless the mirrored result's cost on those digits' data (no
         prior) is lower by more than :data:`~coupled_ik.ik.base.BRANCH_MARGIN`; the other
-        digits stay as they are. The problem is block diagonal (the digits
-        share no joint), so the re-solved digits' joints are those of a re-solve of each
-        digit alone. Returns the joint angles, the extra steps and the convergence flag."""
+        digits stay as they are. The problem is block diagonal (the digits share no joint), so
+        the re-solved digits' joints are those of a re-solve of each digit alone. Returns the
+        joint angles, the extra steps and the convergence flag."""
         if self._analytic is None:
             return q, 0, done
         mirrored = [d for d, i in self._mirror_joints.items() if d in targets and q[i] < 0.0]

@@ -44,6 +44,7 @@ from coupled_ik.ik.base import (
     Solution,
     Solver,
     Targets,
+    coupling_residuals,
     mirror_joints,
     seed_configuration,
 )
@@ -239,14 +240,7 @@ class PinkSolver(Solver):
                 if self._data_cost(own, kept) < self._data_cost(own, qvec) + BRANCH_MARGIN:
                     qvec, done = kept, done2
         pos, rot, lim = self._quality(qvec, targets)
-        coupling = {}
-        if self.coupling is not None:
-            index = self.hand.joint_names.index
-            for f, r in self.coupling.ratios().items():
-                coupling[f] = float(
-                    qvec[index(naming.hand_joint(f, "distal"))]
-                    - r * qvec[index(naming.hand_joint(f, "middle"))]
-                )
+        coupling = coupling_residuals(self.hand, self.coupling, qvec)
         return self._solution(qvec, done, iterations, (pos, rot, lim), t0, coupling)
 
     def _iterate(self, q: np.ndarray, tasks: list, n_max: int) -> tuple[np.ndarray, int, bool]:

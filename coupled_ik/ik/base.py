@@ -301,6 +301,20 @@ def deg(x: float) -> float:
     return x * math.pi / 180.0
 
 
+def coupling_residuals(hand: HandModel, coupling, q: np.ndarray) -> dict[str, float]:
+    """``q_dip - ratio * q_pip`` (rad) per long finger of a ``Coupling`` at the joint angles
+    ``q`` (rad, ``hand.joint_names`` order); ``{}`` without a coupling (None)."""
+    if coupling is None:
+        return {}
+    index = hand.joint_names.index
+    return {
+        f: float(
+            q[index(naming.hand_joint(f, "distal"))] - r * q[index(naming.hand_joint(f, "middle"))]
+        )
+        for f, r in coupling.ratios().items()
+    }
+
+
 BRANCH_MARGIN = 1.0
 """The branch check's tie-break (dimensionless cost, ``sum w r^2``): a digit's mirrored-branch
 solution is kept over the closed-form (positive) branch's only if its cost on the data is lower

@@ -54,6 +54,7 @@ from coupled_ik.ik.base import (
     Solution,
     Solver,
     Targets,
+    coupling_residuals,
     mirror_joints,
     seed_configuration,
 )
@@ -557,14 +558,7 @@ class QPSolver(Solver):
         iterations += n
 
         pos, rot, lim = self._quality(q, targets)
-        coupling = {}
-        if self.coupling is not None:
-            index = self.hand.joint_names.index
-            for f, r in self.coupling.ratios().items():
-                coupling[f] = float(
-                    q[index(naming.hand_joint(f, "distal"))]
-                    - r * q[index(naming.hand_joint(f, "middle"))]
-                )
+        coupling = coupling_residuals(self.hand, self.coupling, q)
         return self._solution(q, done, iterations, (pos, rot, lim), t0, coupling), history
 
 

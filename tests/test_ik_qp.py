@@ -89,10 +89,11 @@ def test_same_answers_as_coupled_solver_on_noisy_targets(right_hand, coupling):
 @pytest.mark.parametrize("backend", ["placo", "proxqp"])
 def test_the_branch_check_leaves_the_other_digits_as_they_are(right_hand, backend):
     # In this stretch of free motion the thumb passes through straight and a warm start
-    # leaves it on its mirrored branch; the branch check re-solves it (4 deg closer to the
-    # truth here). The digits share no joint, so the long fingers must come out exactly as
-    # when the thumb is not targeted at all: the re-solve is the thumb's alone (it once
-    # re-iterated every digit without the temporal prior, moving the little finger 6 deg).
+    # leaves it on its mirrored branch; the branch check re-solves it (its thumb then differs
+    # from the unchecked one's by over 2 deg). The digits share no joint, so the long fingers
+    # must come out exactly as when the thumb is not targeted at all: the re-solve is the
+    # thumb's alone (it once re-iterated every digit without the temporal prior, moving the
+    # little finger 6 deg).
     q = synth.free_motion(right_hand, duration=6.0, rate=33.0, seed=1).q[85:115]
     frames = [right_hand.fingertip_frames(x) for x in q]
 

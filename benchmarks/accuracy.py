@@ -970,7 +970,8 @@ def write_report(
     if motion_rows:
         w("\n## Sweep of the temporal prior (CoupledSolver, default coupling)\n\n")
         w(
-            "`sigma_motion_deg` (deg per frame; here 33 frames/s): on a warm start the joints "
+            f"`sigma_motion_deg` (deg per frame; here {meta['session']['solved_rate_hz']:.3g} "
+            "frames/s): on a warm start the joints "
             "are pulled towards the previous frame's solution with this standard deviation "
             "(off: a pure warm start). All-joint RMSE (deg, every joint of every digit over the "
             "whole session) by noise level, and the mean QP steps per frame:\n\n"
@@ -1133,6 +1134,7 @@ def run(argv: list[str] | None = None) -> dict:
             "duration_s": session.motion.duration,
             "frames_by_motion_100hz": {k: int((session.kind == k).sum()) for k in MOTIONS},
             "frames_solved": int(len(n_idx)),
+            "solved_rate_hz": float(session.motion.rate / size["step"]),
             "invalid": int((~sc0.valid).sum()),
         },
         "choices": [{"noise_deg": c["noise_deg"], "best": c["best"]} for c in choices],

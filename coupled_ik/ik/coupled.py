@@ -160,8 +160,9 @@ towards ``q0`` (the previous frame's solution) with this standard deviation. Nea
 digit one combination of its flexions barely moves the fingertip (a singularity), and sensor
 noise moves the estimate along it freely; the prior holds it. Chosen by the motion-prior sweep
 of ``benchmarks/accuracy.py`` (the least all-joint RMSE over the plausible noise of 0.25-1 deg,
-at 33 frames/s; ``benchmarks/results/accuracy.md``). It is a per-frame quantity: faster streams
-move less per frame, so the same value is relatively looser at 100 Hz. ``None`` turns it off
+at 33 frames/s; ``benchmarks/results/accuracy.md``). It is a per-frame quantity, but not a
+sensitive one: on the same session solved at 100 frames/s the rule picks 5 deg, and 7 scores
+0.06 deg worse (``benchmarks/results/accuracy_100hz/accuracy.md``). ``None`` turns it off
 (pure warm starts, as for exact targets, where any prior is a bias)."""
 
 DEFAULT_TOLERANCE = 1e-3

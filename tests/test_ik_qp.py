@@ -11,8 +11,8 @@ from scipy.spatial.transform import Rotation
 
 from coupled_ik import CoupledIKError, SolverError, synth
 from coupled_ik.ik import CoupledSolver, Coupling
+from coupled_ik.ik import base as base_module
 from coupled_ik.ik import coupled as coupled_module
-from coupled_ik.ik import qp as qp_module
 from coupled_ik.ik.base import BRANCH_MARGIN
 from coupled_ik.ik.qp import QPSolver
 from coupled_ik.models.hand import HandModel
@@ -132,7 +132,7 @@ def test_the_branch_check_keeps_the_positive_branch_when_the_data_cannot_tell(
 
     def thumb_error(margin):
         monkeypatch.setattr(coupled_module, "BRANCH_MARGIN", margin)
-        monkeypatch.setattr(qp_module, "BRANCH_MARGIN", margin)
+        monkeypatch.setattr(base_module, "BRANCH_MARGIN", margin)  # QPSolver's, through base
         if backend == "placo":
             solver = CoupledSolver(right_hand, **exact)
         else:

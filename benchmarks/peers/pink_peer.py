@@ -40,13 +40,13 @@ import numpy as np
 from coupled_ik.errors import CoupledIKError, SolverError
 from coupled_ik.ik.analytic import AnalyticFingerSolver
 from coupled_ik.ik.base import (
-    BRANCH_MARGIN,
     Solution,
     Solver,
     Targets,
     coupling_residuals,
     mirror_joints,
     seed_configuration,
+    whole_hand_branch_check,
 )
 from coupled_ik.ik.coupled import DEFAULT_SIGMA_MOTION_DEG, DEFAULT_TOLERANCE, Coupling
 from coupled_ik.models import naming
@@ -221,24 +221,19 @@ class PinkSolver(Solver):
                 tasks.append(self.motion_task)
             n_max = self.max_iterations
         qvec, iterations, done = self._iterate(q, tasks, n_max)
-        if q0 is not None and self._analytic is not None:
-            # CoupledSolver's branch check (CoupledSolver._unmirror), the same rule.
-            mirrored = [d for d, i in self._mirror_joints.items() if d in targets and qvec[i] < 0]
-            if mirrored:
-                seed = qvec.copy()
-                for d in mirrored:
-                    seed[self._digit_index[d]] = self._analytic.solve_digit(d, targets[d])[0][0]
-                no_prior = [t for t in tasks if t is not self.motion_task]
-                q2, n2, done2 = self._iterate(seed, no_prior, self.max_iterations)
-                iterations += n2
-                # those digits' joints from the re-solve, the others' as they were (the
-                # problem is block diagonal), compared on those digits' data
-                own = {d: targets[d] for d in mirrored}
-                kept = qvec.copy()
-                for d in mirrored:
-                    kept[self._digit_index[d]] = q2[self._digit_index[d]]
-                if self._data_cost(own, kept) < self._data_cost(own, qvec) + BRANCH_MARGIN:
-                    qvec, done = kept, done2
+        if q0 is not None:  # CoupledSolver's branch check, the same rule
+            no_prior = [t for t in tasks if t is not self.motion_task]
+            qvec, n2, done2 = whole_hand_branch_check(
+                self._analytic,
+                self._mirror_joints,
+                self._digit_index,
+                targets,
+                qvec,
+                lambda seed: self._iterate(seed, no_prior, self.max_iterations),
+                self._data_cost,
+            )
+            iterations += n2
+            done = done if done2 is None else done2
         pos, rot, lim = self._quality(qvec, targets)
         coupling = coupling_residuals(self.hand, self.coupling, qvec)
         return self._solution(qvec, done, iterations, (pos, rot, lim), t0, coupling)

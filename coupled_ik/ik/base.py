@@ -325,6 +325,45 @@ artifact of the warm start, was kept that way (measured: the speed benchmark's s
 errors up to 8.5 deg for 14 frames)."""
 
 
+def whole_hand_branch_check(
+    analytic,
+    mirror_joints: Mapping[str, int],
+    digit_index: Mapping[str, np.ndarray],
+    targets: Mapping[str, np.ndarray],
+    q: np.ndarray,
+    resolve,
+    cost,
+) -> tuple[np.ndarray, int, bool | None]:
+    """CoupledSolver's branch check for solvers that step the whole hand at once (QPSolver,
+    the pink peer): digits of ``targets`` on their mirrored branch (middle joint negative,
+    ``mirror_joints``) are re-seeded from the closed form (``analytic``) and iterated again by
+    ``resolve(seed) -> (q2, steps, converged)`` without the temporal prior. Their joints are
+    taken from ``q2`` (the problem is block diagonal: those of a re-solve of each alone), the
+    others' kept from ``q``, unless ``cost(targets, q)`` on those digits' data is lower for the
+    mirrored result by more than :data:`BRANCH_MARGIN`.
+
+    Returns:
+        The joint angles, the extra steps, and the convergence flag of the re-solve where it
+        was kept (None where ``q`` was kept).
+    """
+    if analytic is None:
+        return q, 0, None
+    mirrored = [d for d, i in mirror_joints.items() if d in targets and q[i] < 0.0]
+    if not mirrored:
+        return q, 0, None
+    seed = q.copy()
+    for d in mirrored:
+        seed[digit_index[d]] = analytic.solve_digit(d, targets[d])[0][0]
+    q2, n, done2 = resolve(seed)
+    own = {d: targets[d] for d in mirrored}
+    kept = q.copy()
+    for d in mirrored:
+        kept[digit_index[d]] = q2[digit_index[d]]
+    if cost(own, kept) < cost(own, q) + BRANCH_MARGIN:
+        return kept, n, done2
+    return q, n, None
+
+
 def mirror_joints(hand: HandModel) -> dict[str, int]:
     """Per digit whose middle joint may go negative (the thumb's MCP, -4.4 deg on the default
     hand), that joint's index: a warm start through the straight digit can cross onto the

@@ -50,13 +50,13 @@ import pinocchio as pin
 from coupled_ik.errors import CoupledIKError, SolverError
 from coupled_ik.ik.analytic import AnalyticFingerSolver
 from coupled_ik.ik.base import (
-    BRANCH_MARGIN,
     Solution,
     Solver,
     Targets,
     coupling_residuals,
     mirror_joints,
     seed_configuration,
+    whole_hand_branch_check,
 )
 from coupled_ik.ik.coupled import (
     DEFAULT_COUPLING,
@@ -501,22 +501,16 @@ class QPSolver(Solver):
         digits stay as they are. The problem is block diagonal (the digits share no joint), so
         the re-solved digits' joints are those of a re-solve of each digit alone. Returns the
         joint angles, the extra steps and the convergence flag."""
-        if self._analytic is None:
-            return q, 0, done
-        mirrored = [d for d, i in self._mirror_joints.items() if d in targets and q[i] < 0.0]
-        if not mirrored:
-            return q, 0, done
-        seed = q.copy()
-        for d in mirrored:
-            seed[self._digit_index[d]] = self._analytic.solve_digit(d, targets[d])[0][0]
-        q2, n, done2 = self._iterate(targets, seed, None, True, self.max_iterations)
-        own = {d: targets[d] for d in mirrored}
-        kept = q.copy()
-        for d in mirrored:
-            kept[self._digit_index[d]] = q2[self._digit_index[d]]
-        if self._data_cost(own, kept) < self._data_cost(own, q) + BRANCH_MARGIN:
-            return kept, n, done2
-        return q, n, done
+        q, n, done2 = whole_hand_branch_check(
+            self._analytic,
+            self._mirror_joints,
+            self._digit_index,
+            targets,
+            q,
+            lambda seed: self._iterate(targets, seed, None, True, self.max_iterations),
+            self._data_cost,
+        )
+        return q, n, done if done2 is None else done2
 
     def _data_cost(self, targets: dict[str, np.ndarray], q: np.ndarray) -> float:
         _, b, w, labels = self._residuals(targets, q, None, True, jacobians=False)

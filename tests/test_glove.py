@@ -22,7 +22,7 @@ from coupled_ik.models.glove import (
     glove_generated_files,
     glove_urdf,
 )
-from coupled_ik.models.robots import ROBOTS_DIR
+from coupled_ik.models.robots import ROBOTS_DIR, same_up_to_rounding
 from coupled_ik.models.transforms import mirror_T
 
 
@@ -251,7 +251,7 @@ def test_committed_glove_files_are_current():
     for rel, text in files.items():
         path = ROBOTS_DIR / rel
         assert path.exists(), f"{rel} missing: regenerate robots/"
-        assert path.read_text() == text, f"{rel} is stale: regenerate robots/"
+        assert same_up_to_rounding(path.read_text(), text), f"{rel} is stale: regenerate robots/"
     # the committed profile is the one the committed URDF comes from
     committed = GloveProfile.load(ROBOTS_DIR / "augmented_dexmo" / "profile.yaml")
     assert glove_urdf(committed) == files["augmented_dexmo/augmented_dexmo.urdf"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import math
 
 import numpy as np
 import pinocchio as pin
@@ -15,7 +16,7 @@ from coupled_ik.errors import ModelError, ProfileError
 from coupled_ik.models import naming
 from coupled_ik.models.hand import HandModel, HandProfile
 from coupled_ik.models.naming import DIGITS
-from coupled_ik.models.robots import stale_files
+from coupled_ik.models.robots import regenerate, same_up_to_rounding, stale_files
 from coupled_ik.models.transforms import mirror_T
 
 
@@ -220,3 +221,23 @@ def test_bad_profile_names_file_and_key(tmp_path, data, key):
 
 def test_committed_robot_files_are_current():
     assert stale_files() == [], "regenerate robots/ (make regen)"
+
+
+def test_generated_files_compare_up_to_rounding(tmp_path):
+    """An ulp of libm rounding (CPUs differ there) is not a change; anything more is."""
+    x = 0.02763222756130964
+    line = f'<cylinder radius="0.0075" length="{x!r}"/>'
+    assert same_up_to_rounding(line, line.replace(repr(x), repr(math.nextafter(x, 1.0))))
+    assert same_up_to_rounding('rpy="-0.0 0"', 'rpy="0.0 1e-17"')
+    assert not same_up_to_rounding(line, line.replace(repr(x), repr(x * (1 + 1e-9))))
+    assert not same_up_to_rounding(line, line.replace("radius", "Radius"))
+    assert not same_up_to_rounding('xyz="0 0 1"', 'xyz="0 0 1 2"')
+    # regen writes what is missing or stale, and leaves what is current (to rounding) alone
+    written = regenerate(tmp_path)
+    assert written and not stale_files(tmp_path)
+    urdf = tmp_path / "hand" / "right.urdf"
+    urdf.write_text(urdf.read_text().replace('radius="0.0075"', 'radius="0.0075000000000001"'))
+    assert regenerate(tmp_path) == []
+    urdf.write_text(urdf.read_text().replace('radius="0.0075000000000001"', 'radius="0.008"'))
+    assert stale_files(tmp_path) == ["hand/right.urdf"]
+    assert regenerate(tmp_path) == [urdf]

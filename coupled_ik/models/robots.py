@@ -1,11 +1,17 @@
 """The generated model files committed under ``robots/`` and how to regenerate them.
 
-``coupled-ik regen`` (or ``make regen``) rewrites them; ``tests/test_robots.py`` fails when the
-committed files differ from what the code generates.
+``coupled-ik regen`` (or ``make regen``) rewrites the stale ones;
+``tests/test_hand_model.py`` fails when the committed files differ from what the code generates.
+"Differ" allows for the last digits of floating-point rounding: the generated numbers go
+through libm (trigonometry, square roots), whose results differ by an ulp between CPUs (an AMD
+EPYC and an Intel Xeon disagree on the hand URDFs' cylinder lengths and angles), and a file
+generated on one machine must not count as stale on the other.
 """
 
 from __future__ import annotations
 
+import math
+import re
 from pathlib import Path
 
 from coupled_ik.models.hand import HandProfile, hand_urdf
@@ -39,10 +45,13 @@ def _profile_text(profile: HandProfile) -> str:
 
 
 def regenerate(root: Path = ROBOTS_DIR) -> list[Path]:
-    """Write every generated file under ``root``; returns the paths written."""
+    """Write the generated files under ``root`` that are missing or stale (see
+    :func:`same_up_to_rounding`); returns the paths written."""
     written = []
     for rel, text in generated_files().items():
         path = root / rel
+        if path.exists() and same_up_to_rounding(path.read_text(), text):
+            continue
         write_text_atomic(path, text)
         written.append(path)
     return written
@@ -53,6 +62,29 @@ def stale_files(root: Path = ROBOTS_DIR) -> list[str]:
     stale = []
     for rel, text in generated_files().items():
         path = root / rel
-        if not path.exists() or path.read_text() != text:
+        if not path.exists() or not same_up_to_rounding(path.read_text(), text):
             stale.append(rel)
     return stale
+
+
+_NUMBER = re.compile(r"([-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?)")
+
+ROUNDING_TOLERANCE = 1e-12
+"""Relative difference of two numbers in generated files that is rounding, not a change."""
+
+
+def same_up_to_rounding(a: str, b: str, rel_tol: float = ROUNDING_TOLERANCE) -> bool:
+    """Whether two texts are the same except for numbers that agree to ``rel_tol`` (relative,
+    or absolute near zero)."""
+    if a == b:
+        return True
+    pa, pb = _NUMBER.split(a), _NUMBER.split(b)
+    if len(pa) != len(pb):
+        return False
+    # split with a group alternates text (even) and numbers (odd)
+    for i, (x, y) in enumerate(zip(pa, pb)):
+        if x == y:
+            continue
+        if i % 2 == 0 or not math.isclose(float(x), float(y), rel_tol=rel_tol, abs_tol=rel_tol):
+            return False
+    return True

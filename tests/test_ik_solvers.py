@@ -62,6 +62,42 @@ def test_analytic_vectorized_batch(right_hand):
     np.testing.assert_allclose(q_index, qs[:, 4:8], atol=1e-9)
 
 
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_analytic_one_frame_path_matches_the_vectorized_one(side):
+    """One frame (4, 4) takes a scalar path: the same angles and flags as the batch of one,
+    on reachable postures, postures past the limits and fingertips out of reach."""
+    hand = HandModel.default(side)
+    analytic = AnalyticFingerSolver(hand)
+    rng = np.random.default_rng(11)
+    wide = rng.uniform(hand.lower - 0.5, hand.upper + 0.5, size=(40, len(hand.joint_names)))
+    mid = 0.5 * (hand.lower + hand.upper)
+    edges = []  # one joint at a time just inside and just outside a limit
+    for j in range(len(hand.joint_names)):
+        for at in (
+            hand.lower[j] - 1e-4,
+            hand.lower[j] + 1e-4,
+            hand.upper[j] - 1e-4,
+            hand.upper[j] + 1e-4,
+        ):
+            q = mid.copy()
+            q[j] = at
+            edges.append(q)
+    postures = np.vstack([sample_unique_postures(hand, 40, seed=12), wide, edges])
+    flags = set()
+    for i, q in enumerate(postures):
+        for d, T in hand.fingertip_frames(q).items():
+            if i % 4 == 3:  # some fingertips moved out of reach
+                T = T.copy()
+                T[:3, 3] *= 1.6
+            one, ok_one = analytic.solve_digit(d, T)
+            batch, ok_batch = analytic.solve_digit(d, T[None])
+            assert one.shape == batch.shape == (1, 4) and ok_one.shape == (1,)
+            np.testing.assert_allclose(one, batch, atol=1e-12, rtol=0)
+            assert ok_one[0] == ok_batch[0]
+            flags.add(bool(ok_one[0]))
+    assert flags == {True, False}  # both outcomes were exercised
+
+
 def test_any_subset_of_digits(right_hand):
     solver = CoupledSolver(right_hand, coupling=None)
     q = sample_unique_postures(right_hand, 1, seed=5)[0]

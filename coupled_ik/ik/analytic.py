@@ -5,10 +5,14 @@ This is the paper's uniqueness argument (its Fig. 6) as code. Every digit of the
 has one abduction axis followed by three parallel flexion axes, the thumb included, so the
 same solver covers all five digits. Of the two circle intersections it keeps the one with a
 positive middle joint (PIP) angle. Vectorized over frames: the test oracle and the speed floor.
+One frame takes a scalar path with the same formulas (the cold-start seed of the iterative
+solvers and their branch check solve one frame at a time, where numpy's per-call overhead
+would dominate).
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Mapping
 
@@ -56,6 +60,20 @@ class _DigitGeometry:
         self.L1, self.L2 = g.proximal, g.middle
         idx = [hand.joint_names.index(j) for j in hand.digit_joints(digit)]
         self.lower, self.upper = hand.lower[idx], hand.upper[idx]
+        self.c = float(e_f @ t)
+        self.t_n, self.t_z = float(self.n @ t), float(self.z @ t)
+        self.lo_sum, self.hi_sum = float(self.lower[1:].sum()), float(self.upper[1:].sum())
+        # The same as plain floats and lists, for the one-frame path.
+        self.scalars = (
+            o.tolist(),
+            self.R0.tolist(),
+            e_a.tolist(),
+            e_f.tolist(),
+            self.w.tolist(),
+            self.n.tolist(),
+            self.lower.tolist(),
+            self.upper.tolist(),
+        )
 
 
 class AnalyticFingerSolver(Solver):
@@ -81,13 +99,17 @@ class AnalyticFingerSolver(Solver):
     def solve_digit(self, digit: str, T_palm_tip: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Joint angles (N, 4) and a reachable flag (N,) for fingertip frames (N, 4, 4)."""
         G = self.geometry[digit]
-        T = np.asarray(T_palm_tip, dtype=float).reshape(-1, 4, 4)
+        T = np.asarray(T_palm_tip, dtype=float)
+        if T.shape == (4, 4):
+            q, ok = _solve_one(G, T.tolist())
+            return np.array([q]), np.array([ok])
+        T = T.reshape(-1, 4, 4)
         d = (T[:, :3, 3] - G.o) @ G.R0  # R0^T (p - o), row vectors
         M = np.einsum("ji,njk->nik", G.R0, T[:, :3, :3])
         Mf = M @ G.e_f
         a_ori = np.arctan2(Mf @ G.w, Mf @ G.e_f)
         A, B = d @ G.e_f, d @ G.w
-        c = float(G.e_f @ G.t)
+        c = G.c
         R = np.hypot(A, B)
         alpha = np.arctan2(B, A)
         delta = np.arccos(np.clip(c / np.maximum(R, 1e-12), -1.0, 1.0))
@@ -99,10 +121,10 @@ class AnalyticFingerSolver(Solver):
         v = np.einsum("nij,nj->ni", Ra_inv, d)
         Gz = np.einsum("nij,njk,k->ni", Ra_inv, M, G.z)
         phi = np.arctan2(Gz @ G.n, Gz @ G.z)
-        lo_sum, hi_sum = G.lower[1:].sum(), G.upper[1:].sum()
+        lo_sum, hi_sum = G.lo_sum, G.hi_sum
         phi = np.where(phi < lo_sum - 1e-9, phi + 2 * np.pi, phi)
         phi = np.where(phi > hi_sum + 1e-9, phi - 2 * np.pi, phi)
-        t_n, t_z = float(G.n @ G.t), float(G.z @ G.t)
+        t_n, t_z = G.t_n, G.t_z
         u_n = v @ G.n - (t_z * np.sin(phi) + t_n * np.cos(phi))
         u_z = v @ G.z - (t_z * np.cos(phi) - t_n * np.sin(phi))
         r2 = u_n**2 + u_z**2
@@ -127,6 +149,64 @@ class AnalyticFingerSolver(Solver):
             q[self._digit_index[d]] = qd[0]
             ok &= bool(reach[0])
         return self._solution(q, ok, 1, self._quality(q, targets), t0)
+
+
+def _wrap(x: float) -> float:
+    """``x`` wrapped to (-pi, pi], as ``np.angle(np.exp(1j * x))``."""
+    return math.atan2(math.sin(x), math.cos(x))
+
+
+def _solve_one(G: _DigitGeometry, T: list[list[float]]) -> tuple[list[float], bool]:
+    """:meth:`AnalyticFingerSolver.solve_digit` for one frame (``T`` as nested lists), step
+    by step the same formulas on floats: joint angles (clipped) and the reachable flag."""
+    o, R0, e_a, e_f, w, n, lower, upper = G.scalars
+    p = [T[0][3] - o[0], T[1][3] - o[1], T[2][3] - o[2]]
+    # d = R0^T (p - o); M = R0^T R (columns of R0 dotted with those of R)
+    d = [R0[0][j] * p[0] + R0[1][j] * p[1] + R0[2][j] * p[2] for j in range(3)]
+    M = [[R0[0][i] * T[0][k] + R0[1][i] * T[1][k] + R0[2][i] * T[2][k] for k in range(3)]
+         for i in range(3)]  # fmt: skip
+    Mf = [M[i][0] * e_f[0] + M[i][1] * e_f[1] + M[i][2] * e_f[2] for i in range(3)]
+    a_ori = math.atan2(_dot(Mf, w), _dot(Mf, e_f))
+    A, B = _dot(d, e_f), _dot(d, w)
+    R = math.hypot(A, B)
+    alpha = math.atan2(B, A)
+    delta = math.acos(min(1.0, max(-1.0, G.c / max(R, 1e-12))))
+    a0, a1 = alpha - delta, alpha + delta
+    a = _wrap(a0 if abs(_wrap(a0 - a_ori)) <= abs(_wrap(a1 - a_ori)) else a1)
+    # Rodrigues about e_a by -a: x cos + (e_a x x) sin + e_a (e_a . x)(1 - cos)
+    ca, sa = math.cos(-a), math.sin(-a)
+
+    def unrotate(x):
+        k = _dot(e_a, x) * (1.0 - ca)
+        cross = (
+            e_a[1] * x[2] - e_a[2] * x[1],
+            e_a[2] * x[0] - e_a[0] * x[2],
+            e_a[0] * x[1] - e_a[1] * x[0],
+        )
+        return [x[i] * ca + cross[i] * sa + e_a[i] * k for i in range(3)]
+
+    v = unrotate(d)
+    Gz = unrotate([M[0][2], M[1][2], M[2][2]])
+    phi = math.atan2(_dot(Gz, n), Gz[2])
+    if phi < G.lo_sum - 1e-9:
+        phi += 2 * math.pi
+    if phi > G.hi_sum + 1e-9:
+        phi -= 2 * math.pi
+    sp, cp = math.sin(phi), math.cos(phi)
+    u_n = _dot(v, n) - (G.t_z * sp + G.t_n * cp)
+    u_z = v[2] - (G.t_z * cp - G.t_n * sp)
+    L1, L2 = G.L1, G.L2
+    cos2 = (u_n * u_n + u_z * u_z - L1 * L1 - L2 * L2) / (2 * L1 * L2)
+    reachable = abs(cos2) <= 1.0 + 1e-9
+    th2 = math.acos(min(1.0, max(-1.0, cos2)))
+    th1 = math.atan2(u_n, u_z) - math.atan2(L2 * math.sin(th2), L1 + L2 * math.cos(th2))
+    q = [a, th1, th2, phi - th1 - th2]
+    inside = all(lo - 1e-9 <= x <= hi + 1e-9 for x, lo, hi in zip(q, lower, upper))
+    return [min(hi, max(lo, x)) for x, lo, hi in zip(q, lower, upper)], reachable and inside
+
+
+def _dot(a, b) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 def total_flexion_limit(hand: HandModel, digit: str) -> float:

@@ -126,6 +126,83 @@ def test_ctrl_c_stops_cleanly_and_keeps_every_sample(emulator_exe, tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["rec.csv"]  # no temporary file left
 
 
+def test_a_killed_record_leaves_a_journal_that_recover_writes(emulator_exe, tmp_path, sensors):
+    """SIGKILL (no handler runs): no recording under the output name, every sample flushed
+    before the kill in the journal; ``recover`` writes it as ``record`` would, skipping and
+    counting a last line cut short."""
+    out = tmp_path / "rec.csv"
+    journal = tmp_path / "rec.csv.journal"
+    with Emulator(emulator_exe, "--rate", "0", "--waveform", "ramp") as emu:
+        proc = subprocess.Popen(
+            cli("record", "--port", emu.path, "-o", str(out), "--rate", "500",
+                "--sensors", str(SENSORS)),
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+        )  # fmt: skip
+        try:
+            ready, _, _ = select.select([proc.stderr], [], [], 30.0)
+            assert ready and "recording" in proc.stderr.readline()
+            time.sleep(2.5)  # at least two flushes (one a second)
+            proc.kill()
+            proc.communicate(timeout=30)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    assert not out.exists() and journal.exists()
+    with open(journal, "a") as f:
+        f.write("[12.5,null,")  # what a crash in the middle of a line leaves
+    r = run_cli("recover", str(journal))
+    assert r.returncode == 0, r.stderr
+    rec = read_recording(out)
+    recovered = next(ln for ln in r.stdout.splitlines() if " samples over " in ln)
+    assert len(rec) == int(recovered.split()[0]) > 500
+    assert_ramp(rec)  # every frame from the first to the last flushed one
+    for j in CHANNELS:
+        np.testing.assert_allclose(rec[j], sensors.maps[j](rec[raw_column(j)]), atol=1e-12)
+    dt = np.diff(rec.time)
+    assert rec.time[0] == 0 and np.all(dt > 0) and abs(np.median(dt) - 1 / 500) < 0.2 / 500
+    assert "unreadable lines skipped: 1" in r.stdout
+    assert journal.exists()  # kept until removed
+    # a new recording to the same name refuses to start over the unrecovered journal
+    r = run_cli("record", "--port", "/dev/null", "-o", str(out), "--duration", "1")
+    assert r.returncode == 2
+    assert "rec.csv.journal is there" in r.stderr and "coupled-ik recover" in r.stderr
+    r = run_cli("recover", str(journal), "-o", str(tmp_path / "again.csv"), "--remove")
+    assert r.returncode == 0, r.stderr
+    assert not journal.exists()
+    again = read_recording(tmp_path / "again.csv")
+    np.testing.assert_array_equal(again.time, rec.time)
+
+
+def test_a_failed_write_keeps_the_journal(emulator_exe, tmp_path):
+    """The recording cannot be written at the end (here the name became a folder meanwhile):
+    exit 2, the journal kept and named, and ``recover`` writes it once the way is clear."""
+    out = tmp_path / "rec.csv"
+    with Emulator(emulator_exe, "--rate", "0", "--waveform", "ramp") as emu:
+        proc = subprocess.Popen(
+            cli("record", "--port", emu.path, "-o", str(out), "--rate", "500",
+                "--duration", "3"),
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+        )  # fmt: skip
+        try:
+            ready, _, _ = select.select([proc.stderr], [], [], 30.0)
+            assert ready and "recording" in proc.stderr.readline()
+            out.mkdir()
+            stdout, stderr = proc.communicate(timeout=60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    assert proc.returncode == 2, stderr
+    journal = tmp_path / "rec.csv.journal"
+    assert journal.exists() and f"coupled-ik recover {journal}" in stderr
+    out.rmdir()
+    r = run_cli("recover", str(journal), "--remove")
+    assert r.returncode == 0, r.stderr
+    rec = read_recording(out)
+    assert len(rec) > 500
+    assert_ramp(rec)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rec.csv"]
+
+
 def test_record_survives_an_unplugged_board(emulator_exe, tmp_path):
     out = tmp_path / "rec.csv"
     link = tmp_path / "glove"

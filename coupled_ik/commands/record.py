@@ -15,9 +15,14 @@ The file is a recording as ``coupled-ik solve`` reads it (``coupled_ik.recording
 Samples are kept in memory (8 bytes per value: about 5 MB per minute at 500 Hz with 21
 columns) and written once at the end, atomically: Ctrl-C (or SIGTERM) stops the recording
 and writes everything received; a second Ctrl-C aborts without writing, and a crash never
-leaves a truncated file under the output name. Device faults (an unplugged board, a silent
-one, corrupt frames) are reported on stderr, counted, and the driver reconnects with
-back-off; frames lost meanwhile are counted from the sequence numbers.
+leaves a truncated file under the output name. Every sample also goes to a journal on disk,
+``<output>.journal`` (:mod:`coupled_ik.commands.journal`, flushed about once a second),
+deleted once the recording is written: after a crash, a kill or a power cut,
+``coupled-ik recover <output>.journal`` writes the recording from it.
+
+Device faults (an unplugged board, a silent one, corrupt frames) are reported on stderr,
+counted, and the driver reconnects with back-off; frames lost meanwhile are counted from the
+sequence numbers.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from array import array
 from pathlib import Path
 
 from coupled_ik.commands import common, live
+from coupled_ik.commands.journal import Journal
 from coupled_ik.errors import CoupledIKError, DeviceError
 
 READ_TIMEOUT = 0.1  # s: how often the loop checks Ctrl-C, the duration and the status line
@@ -199,10 +205,40 @@ def run(args: argparse.Namespace) -> int:
     live.check_source_arguments(args)
     output = live.check_output_path(args.output)
     sensors = common.load_sensors(args.sensors)
+    journal = Journal(output)  # refuses to start over an unfinished recording's journal
+    table = RecordingTable()
+    written = False
+    try:
+        code, failure = _record(args, output, sensors, table, journal)
+        written = True  # or nothing to write
+    except KeyboardInterrupt:  # a second Ctrl-C: abort, nothing kept
+        written = True
+        raise
+    except BaseException:
+        if len(table):
+            print(
+                f"coupled-ik record: the {len(table)} samples received are in {journal.path}: "
+                f"coupled-ik recover {journal.path}",
+                file=sys.stderr,
+            )
+        else:
+            written = True
+        raise
+    finally:
+        journal.close(remove=written)
+    if failure is not None:  # the device gave up: what it sent is written, then the error
+        raise failure
+    return code
+
+
+def _record(
+    args, output: Path, sensors, table: RecordingTable, journal: Journal
+) -> tuple[int, CoupledIKError | None]:
+    """Record into ``table`` and ``journal``, write ``output``: the exit code and the device
+    failure that ended the recording (after writing what it sent), if any."""
     converter = live.SampleConverter(sensors)
     source = live.make_source(args, sensors)
     status = live.StatusLine("record", args.status_interval)
-    table = RecordingTable()
     failure: CoupledIKError | None = None
     with live.logs_to(status), live.stop_on_signals() as stop:
         source.open()  # DeviceError: exit 2, nothing written
@@ -217,7 +253,9 @@ def run(args: argparse.Namespace) -> int:
                 wait = live.read_timeout(READ_TIMEOUT, t_end, now)
                 sample = source.read(wait)
                 if sample is not None:
-                    table.add(sample, converter.convert(sample))
+                    converted = converter.convert(sample)
+                    table.add(sample, converted)
+                    journal.add(sample, converted)
                     meter.add()
                 elif source.at_end:
                     break
@@ -232,17 +270,14 @@ def run(args: argparse.Namespace) -> int:
             status.close()
     if stop.requested and len(table) == 0:
         status.message(f"stopped ({stop.signal_name}) before any sample arrived; nothing written")
-        return 130
+        return 130, None
     if stop.requested:
         status.message(f"stopped ({stop.signal_name}); writing {len(table)} samples")
     if len(table) == 0:
         raise failure or DeviceError(
             f"{args.port}: no sample received in {elapsed:.1f} s; nothing written"
         )
-    from coupled_ik.recordings import write_table
-
-    columns = table.columns()
-    write_table(output, columns)
+    columns = write_recording(output, table)
     print(f"{args.port} -> {output}")
     span = float(columns["time"][-1]) if len(table) > 1 else 0.0
     rate = (len(table) - 1) / span if span > 0 else math.nan
@@ -258,6 +293,13 @@ def run(args: argparse.Namespace) -> int:
     if table.time_adjusted:
         print(f"  timestamps moved forward to keep time increasing: {table.time_adjusted}")
     sys.stdout.flush()
-    if failure is not None:
-        raise failure
-    return 0
+    return 0, failure
+
+
+def write_recording(output: Path, table: RecordingTable) -> dict:
+    """Write the table's columns to ``output`` atomically; returns the columns."""
+    from coupled_ik.recordings import write_table
+
+    columns = table.columns()
+    write_table(output, columns)
+    return columns

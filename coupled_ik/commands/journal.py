@@ -1,0 +1,170 @@
+"""The journal of a recording in progress: every sample on disk as it arrives.
+
+``coupled-ik record`` keeps its samples in memory and writes the recording once, at the end
+(the board clock is mapped onto the host's after the last sample). A crash, a kill or a power
+cut before that end would lose the whole session, so every sample also goes to a journal,
+``<output>.journal``, flushed to the disk about once a second. A clean end (the duration, a
+Ctrl-C, the device giving up) writes the recording and deletes the journal; a second Ctrl-C
+(abort) deletes it too. A journal left behind is an interrupted recording:
+``coupled-ik recover <output>.journal`` writes the recording it holds, the same file ``record``
+would have written from those samples.
+
+Format: JSON Lines. The first line is a header ``{"coupled_ik_record_journal": 1, "output":
+...}``; then one line per sample, ``[time, device_time, received_time, ok, reason, raw,
+angles]`` (seconds on the host's monotonic clock and the board's, ``null`` where unknown;
+``raw`` and ``angles`` objects of glove joint -> value, counts and rad). NaN is written as
+``NaN``. The last line may be cut short by the crash: it is skipped and counted.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+from coupled_ik.errors import RecordingError
+
+SUFFIX = ".journal"
+FORMAT_KEY = "coupled_ik_record_journal"
+VERSION = 1
+SYNC_INTERVAL = 1.0  # s between two flushes to the disk
+
+
+def journal_path(output: Path) -> Path:
+    """Where the journal of a recording to ``output`` goes: ``<output>.journal``."""
+    return output.with_name(output.name + SUFFIX)
+
+
+class Journal:
+    """Appends samples to ``<output>.journal`` (see the module docstring).
+
+    Raises:
+        RecordingError: a journal is there already (an earlier recording to ``output`` that
+            did not finish), or it cannot be created.
+    """
+
+    def __init__(self, output: Path, clock=time.monotonic):
+        self.path = journal_path(output)
+        if self.path.exists():
+            raise RecordingError(
+                f"{self.path.name} is there: an earlier recording to {output.name} did not "
+                f"finish. Recover it (coupled-ik recover {self.path}) or delete it",
+                self.path,
+            )
+        try:
+            self._file = open(self.path, "x", encoding="utf-8")  # noqa: SIM115 (closed by close())
+        except OSError as exc:
+            raise RecordingError(f"cannot create the journal: {exc.strerror}", self.path) from exc
+        self._clock = clock
+        self._dumps = json.JSONEncoder(separators=(",", ":")).encode
+        self._file.write(self._dumps({FORMAT_KEY: VERSION, "output": output.name}) + "\n")
+        self._synced = clock()
+
+    def add(self, sample, converted) -> None:
+        """One sample (a GloveSample and its conversion), on disk within a second."""
+        line = [
+            sample.time,
+            sample.device_time,
+            sample.received_time,
+            1 if converted.ok else 0,
+            converted.reason,
+            converted.raw,
+            converted.angles,
+        ]
+        self._file.write(self._dumps(line) + "\n")
+        if self._clock() - self._synced >= SYNC_INTERVAL:
+            self.sync()
+
+    def sync(self) -> None:
+        """Everything added so far onto the disk."""
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self._synced = self._clock()
+
+    def close(self, remove: bool) -> None:
+        """Close; delete the journal when ``remove`` (the recording is written, or abandoned)."""
+        if self._file.closed:
+            return
+        if remove:
+            self._file.close()
+            self.path.unlink(missing_ok=True)
+        else:
+            self.sync()
+            self._file.close()
+
+
+@dataclass(frozen=True)
+class JournalSample:
+    """A sample as the journal keeps it (what :class:`RecordingTable` reads of one)."""
+
+    time: float
+    device_time: float | None
+    received_time: float | None
+
+
+@dataclass(frozen=True)
+class JournalEntry:
+    sample: JournalSample
+    ok: bool
+    reason: str | None
+    raw: dict[str, float]
+    angles: dict[str, float]
+
+
+def read_journal(path: Path) -> tuple[str, list[JournalEntry], list[int]]:
+    """The output name, the samples, and the line numbers that could not be read.
+
+    A line cut short at the end (the crash) or one that is not a sample is skipped and its
+    number returned, so that the caller can count and report it.
+
+    Raises:
+        RecordingError: the file is missing or unreadable, or is not a journal (no header).
+    """
+    try:
+        f = open(path, encoding="utf-8")  # noqa: SIM115
+    except OSError as exc:
+        raise RecordingError(f"cannot read the journal: {exc.strerror}", path) from exc
+    with f:
+        lines = _lines(f)
+        header = next(lines, None)
+        try:
+            head = json.loads(header[1]) if header else None
+        except ValueError:
+            head = None
+        if not isinstance(head, dict) or head.get(FORMAT_KEY) != VERSION:
+            raise RecordingError(
+                f'not a coupled-ik record journal (expected a header with "{FORMAT_KEY}": '
+                f"{VERSION})",
+                path,
+                line=1,
+            )
+        entries, bad = [], []
+        for number, text in lines:
+            try:
+                t, dev, rec, ok, reason, raw, angles = json.loads(text)
+                entry = JournalEntry(
+                    JournalSample(float(t), _opt(dev), _opt(rec)),
+                    bool(ok),
+                    None if reason is None else str(reason),
+                    {str(k): float(v) for k, v in raw.items()},
+                    {str(k): float(v) for k, v in angles.items()},
+                )
+            except (ValueError, TypeError, AttributeError):
+                bad.append(number)
+                continue
+            entries.append(entry)
+    output = head.get("output")
+    return (output if isinstance(output, str) else ""), entries, bad
+
+
+def _lines(f) -> Iterator[tuple[int, str]]:
+    for number, text in enumerate(f, start=1):
+        if text.strip():
+            yield number, text
+
+
+def _opt(v) -> float | None:
+    return None if v is None else float(v)

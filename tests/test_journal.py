@@ -1,0 +1,114 @@
+"""The journal of ``coupled-ik record`` (written as samples arrive) and ``coupled-ik recover``:
+a round trip gives the recording ``record`` would have written from the same samples."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from coupled_ik.commands.journal import Journal, journal_path, read_journal
+from coupled_ik.commands.live import Converted
+from coupled_ik.commands.record import RecordingTable, write_recording
+from coupled_ik.errors import RecordingError
+from coupled_ik.recordings import read_table
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass
+class Sample:
+    time: float
+    device_time: float | None
+    received_time: float | None
+
+
+def _samples(n: int, device_clock: bool = True):
+    """Samples with odd floats, a NaN, a channel that appears late and invalid ones."""
+    rng = np.random.default_rng(4)
+    out = []
+    for i in range(n):
+        t = 100.0 + i / 500 + rng.uniform(0, 1e-4)
+        dev = 7.0 + i / 500 if device_clock else None
+        rec = t + rng.uniform(1e-4, 2e-3) if device_clock else None
+        raw = {"index_f_joint": float(rng.integers(0, 4096)), "index_t_joint": 1.0 / 3.0 + i}
+        angles = {"index_f_joint": float(rng.normal()) * 1e-7}
+        if i >= n // 2:
+            angles["thumb_rotate_joint"] = math.pi * i
+        ok = i % 7 != 3
+        if i == 5:
+            raw["index_t_joint"] = math.nan
+        reason = None if ok else "out of range"
+        out.append((Sample(t, dev, rec), Converted(angles, raw, ok, reason)))
+    return out
+
+
+def _recover(journal: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "coupled_ik.cli", "recover", str(journal), *args],
+        capture_output=True, text=True, timeout=120, cwd=ROOT,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("device_clock", [True, False])
+def test_recover_writes_what_record_would_have(tmp_path, device_clock):
+    out = tmp_path / "rec.csv"
+    samples = _samples(400, device_clock)
+    journal = Journal(out)
+    table = RecordingTable()
+    for sample, converted in samples:
+        journal.add(sample, converted)
+        table.add(sample, converted)
+    journal.close(remove=False)  # as a crash leaves it (the data flushed)
+    expected = tmp_path / "expected.csv"
+    write_recording(expected, table)
+
+    r = _recover(journal_path(out))
+    assert r.returncode == 0, r.stderr
+    got, want = read_table(out), read_table(expected)
+    assert list(got.columns) == list(want.columns)
+    for name in want.columns:
+        np.testing.assert_array_equal(got[name], want[name], err_msg=name)  # NaN included
+    assert "400 samples" in r.stdout and "invalid 57" in r.stdout
+    assert "unreadable" not in r.stdout
+
+
+def test_journal_lines_and_what_cannot_be_read(tmp_path):
+    out = tmp_path / "rec.csv"
+    journal = Journal(out)
+    for sample, converted in _samples(3):
+        journal.add(sample, converted)
+    journal.close(remove=False)
+    path = journal_path(out)
+    assert path.name == "rec.csv.journal"
+    with open(path, "a") as f:
+        f.write('{"not": "a sample"}\n[1.0, null, null, 1, null, {}, {}]\n[2.0, nu')
+    name, entries, bad = read_journal(path)
+    assert name == "rec.csv" and len(entries) == 4 and bad == [5, 7]
+    # a journal that is there refuses a new recording to the same output
+    with pytest.raises(RecordingError, match="did not finish"):
+        Journal(out)
+    # closing with remove deletes it
+    j2 = Journal(tmp_path / "other.csv")
+    j2.close(remove=True)
+    assert not journal_path(tmp_path / "other.csv").exists()
+
+
+def test_recover_errors_name_the_file(tmp_path):
+    bad = tmp_path / "x.csv.journal"
+    bad.write_text("time,index_f_joint\n0,1\n")
+    with pytest.raises(RecordingError) as info:
+        read_journal(bad)
+    assert info.value.line == 1 and "not a coupled-ik record journal" in str(info.value)
+    r = _recover(tmp_path / "missing.csv.journal")
+    assert r.returncode == 2 and "missing.csv.journal" in r.stderr and "Traceback" not in r.stderr
+    empty = tmp_path / "empty.csv.journal"
+    Journal(tmp_path / "empty.csv").close(remove=False)
+    r = _recover(empty)
+    assert r.returncode == 2 and "no sample" in r.stderr
+    assert not (tmp_path / "empty.csv").exists()

@@ -98,6 +98,31 @@ def test_analytic_one_frame_path_matches_the_vectorized_one(side):
     assert flags == {True, False}  # both outcomes were exercised
 
 
+def test_the_solvers_quality_pass_matches_the_per_digit_formulas(right_hand):
+    """Solver._quality (one vectorized pass): per digit the distance and the geodesic angle
+    to the target, and the joints within 1e-6 rad of a limit; no targets, no errors."""
+    solver = DLSSolver(right_hand)
+    rng = np.random.default_rng(21)
+    q = right_hand.clip(rng.uniform(right_hand.lower - 0.2, right_hand.upper + 0.2))
+    reached = right_hand.fingertip_frames(q)
+    targets = {}
+    for d in ("thumb", "ring", "index"):
+        T = reached[d].copy()
+        T[:3, 3] += rng.normal(0.0, 0.01, 3)
+        T[:3, :3] = Rotation.from_rotvec(rng.normal(0.0, 0.3, 3)).as_matrix() @ T[:3, :3]
+        targets[d] = T
+    pos, rot, lim = solver._quality(q, targets)
+    assert list(pos) == list(rot) == ["thumb", "ring", "index"]
+    for d, T in targets.items():
+        assert pos[d] == pytest.approx(np.linalg.norm(reached[d][:3, 3] - T[:3, 3]), abs=1e-15)
+        angle = Rotation.from_matrix(reached[d][:3, :3].T @ T[:3, :3]).magnitude()
+        assert rot[d] == pytest.approx(angle, abs=1e-9)
+    at = [n for n, v, lo, hi in zip(right_hand.joint_names, q, right_hand.lower, right_hand.upper)
+          if v <= lo + 1e-6 or v >= hi - 1e-6]  # fmt: skip
+    assert at and lim == tuple(at)
+    assert solver._quality(q, {}) == ({}, {}, lim)
+
+
 def test_any_subset_of_digits(right_hand):
     solver = CoupledSolver(right_hand, coupling=None)
     q = sample_unique_postures(right_hand, 1, seed=5)[0]

@@ -14,7 +14,6 @@ from coupled_ik.errors import CoupledIKError
 from coupled_ik.models import naming
 from coupled_ik.models.hand import HandModel
 from coupled_ik.models.naming import DIGITS
-from coupled_ik.models.transforms import rotation_angle
 
 Targets = Mapping[str, np.ndarray]
 """Fingertip targets ``{digit: T_palm_tip}`` (4x4, metres); any subset of the digits."""
@@ -272,15 +271,19 @@ class Solver(abc.ABC):
     def _quality(
         self, qvec: np.ndarray, targets: Mapping[str, np.ndarray]
     ) -> tuple[dict[str, float], dict[str, float], tuple[str, ...]]:
-        reached = self.hand.fingertip_frames(qvec)
-        pos = {d: float(np.linalg.norm(reached[d][:3, 3] - T[:3, 3])) for d, T in targets.items()}
-        rot = {d: rotation_angle(reached[d][:3, :3], T[:3, :3]) for d, T in targets.items()}
-        lim = tuple(
-            n
-            for n, v, lo, hi in zip(self.hand.joint_names, qvec, self.hand.lower, self.hand.upper)
-            if v <= lo + 1e-6 or v >= hi - 1e-6
+        """Fingertip errors and the joints at a limit (within 1e-6 rad) of a solution, in one
+        vectorized pass (:func:`tip_errors`) over the targeted digits."""
+        hand = self.hand
+        mask = (qvec <= hand.lower + 1e-6) | (qvec >= hand.upper - 1e-6)
+        lim = tuple(hand.joint_names[i] for i in np.flatnonzero(mask)) if mask.any() else ()
+        if not targets:
+            return {}, {}, lim
+        reached = hand.fingertip_frames(qvec)
+        digits = list(targets)
+        pos, rot = tip_errors(
+            np.array([reached[d] for d in digits]), np.array([targets[d] for d in digits])
         )
-        return pos, rot, lim
+        return dict(zip(digits, pos.tolist())), dict(zip(digits, rot.tolist())), lim
 
 
 PROGRESS_EVERY = 64

@@ -112,3 +112,33 @@ def test_recover_errors_name_the_file(tmp_path):
     r = _recover(empty)
     assert r.returncode == 2 and "no sample" in r.stderr
     assert not (tmp_path / "empty.csv").exists()
+
+
+def test_a_journal_that_cannot_write_stops_with_a_warning(tmp_path, caplog):
+    """A full disk during recording: the journal stops (warned once), the recording goes on."""
+    out = tmp_path / "rec.csv"
+    journal = Journal(out)
+    samples = _samples(10)
+    for sample, converted in samples[:4]:
+        journal.add(sample, converted)
+    journal.sync()
+
+    def full(_text):
+        raise OSError(28, "No space left on device")
+
+    journal._file.write = full
+    with caplog.at_level("WARNING", logger="coupled_ik"):
+        for sample, converted in samples[4:]:
+            journal.add(sample, converted)  # no exception
+    assert journal.failed == "No space left on device"
+    assert sum("the journal stops here" in r.getMessage() for r in caplog.records) == 1
+    journal.close(remove=False)
+    _, entries, bad = read_journal(journal_path(out))
+    assert len(entries) == 4 and bad == []  # what was on disk before the failure
+
+
+def test_a_binary_file_is_not_a_journal(tmp_path):
+    path = tmp_path / "x.csv.journal"
+    path.write_bytes(b"\xff\xfe\x00garbage\n")
+    with pytest.raises(RecordingError, match="not a coupled-ik record journal"):
+        read_journal(path)

@@ -19,6 +19,7 @@ angles]`` (seconds on the host's monotonic clock and the board's, ``null`` where
 from __future__ import annotations
 
 import json
+import logging
 import os
 import time
 from collections.abc import Iterator
@@ -26,6 +27,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from coupled_ik.errors import RecordingError
+
+log = logging.getLogger(__name__)
 
 SUFFIX = ".journal"
 FORMAT_KEY = "coupled_ik_record_journal"
@@ -40,6 +43,10 @@ def journal_path(output: Path) -> Path:
 
 class Journal:
     """Appends samples to ``<output>.journal`` (see the module docstring).
+
+    A write that fails once recording runs (a full disk) stops the journal, with a warning,
+    and the recording goes on in memory: the journal is a safeguard, not the recording.
+    ``failed`` says why it stopped.
 
     Raises:
         RecordingError: a journal is there already (an earlier recording to ``output`` that
@@ -62,9 +69,12 @@ class Journal:
         self._dumps = json.JSONEncoder(separators=(",", ":")).encode
         self._file.write(self._dumps({FORMAT_KEY: VERSION, "output": output.name}) + "\n")
         self._synced = clock()
+        self.failed: str | None = None
 
     def add(self, sample, converted) -> None:
         """One sample (a GloveSample and its conversion), on disk within a second."""
+        if self.failed is not None:
+            return
         line = [
             sample.time,
             sample.device_time,
@@ -74,9 +84,12 @@ class Journal:
             converted.raw,
             converted.angles,
         ]
-        self._file.write(self._dumps(line) + "\n")
-        if self._clock() - self._synced >= SYNC_INTERVAL:
-            self.sync()
+        try:
+            self._file.write(self._dumps(line) + "\n")
+            if self._clock() - self._synced >= SYNC_INTERVAL:
+                self.sync()
+        except OSError as exc:
+            self._fail(exc)
 
     def sync(self) -> None:
         """Everything added so far onto the disk."""
@@ -84,16 +97,29 @@ class Journal:
         os.fsync(self._file.fileno())
         self._synced = self._clock()
 
+    def _fail(self, exc: OSError) -> None:
+        self.failed = exc.strerror or str(exc)
+        log.warning(
+            "%s: %s; the journal stops here, the recording goes on in memory",
+            self.path,
+            self.failed,
+        )
+        try:
+            self._file.close()
+        except OSError:
+            pass
+
     def close(self, remove: bool) -> None:
         """Close; delete the journal when ``remove`` (the recording is written, or abandoned)."""
-        if self._file.closed:
-            return
+        try:
+            if not self._file.closed:
+                if not remove:
+                    self.sync()
+                self._file.close()
+        except OSError as exc:
+            self._fail(exc)
         if remove:
-            self._file.close()
             self.path.unlink(missing_ok=True)
-        else:
-            self.sync()
-            self._file.close()
 
 
 @dataclass(frozen=True)
@@ -127,35 +153,42 @@ def read_journal(path: Path) -> tuple[str, list[JournalEntry], list[int]]:
         f = open(path, encoding="utf-8")  # noqa: SIM115
     except OSError as exc:
         raise RecordingError(f"cannot read the journal: {exc.strerror}", path) from exc
-    with f:
-        lines = _lines(f)
-        header = next(lines, None)
+    try:
+        with f:
+            return _read(path, f)
+    except UnicodeDecodeError as exc:
+        raise RecordingError(f"not a coupled-ik record journal (not text: {exc})", path) from exc
+
+
+def _read(path: Path, f) -> tuple[str, list[JournalEntry], list[int]]:
+    """The body of :func:`read_journal`, on the open file."""
+    lines = _lines(f)
+    header = next(lines, None)
+    try:
+        head = json.loads(header[1]) if header else None
+    except ValueError:
+        head = None
+    if not isinstance(head, dict) or head.get(FORMAT_KEY) != VERSION:
+        raise RecordingError(
+            f'not a coupled-ik record journal (expected a header with "{FORMAT_KEY}": {VERSION})',
+            path,
+            line=1,
+        )
+    entries, bad = [], []
+    for number, text in lines:
         try:
-            head = json.loads(header[1]) if header else None
-        except ValueError:
-            head = None
-        if not isinstance(head, dict) or head.get(FORMAT_KEY) != VERSION:
-            raise RecordingError(
-                f'not a coupled-ik record journal (expected a header with "{FORMAT_KEY}": '
-                f"{VERSION})",
-                path,
-                line=1,
+            t, dev, rec, ok, reason, raw, angles = json.loads(text)
+            entry = JournalEntry(
+                JournalSample(float(t), _opt(dev), _opt(rec)),
+                bool(ok),
+                None if reason is None else str(reason),
+                {str(k): float(v) for k, v in raw.items()},
+                {str(k): float(v) for k, v in angles.items()},
             )
-        entries, bad = [], []
-        for number, text in lines:
-            try:
-                t, dev, rec, ok, reason, raw, angles = json.loads(text)
-                entry = JournalEntry(
-                    JournalSample(float(t), _opt(dev), _opt(rec)),
-                    bool(ok),
-                    None if reason is None else str(reason),
-                    {str(k): float(v) for k, v in raw.items()},
-                    {str(k): float(v) for k, v in angles.items()},
-                )
-            except (ValueError, TypeError, AttributeError):
-                bad.append(number)
-                continue
-            entries.append(entry)
+        except (ValueError, TypeError, AttributeError):
+            bad.append(number)
+            continue
+        entries.append(entry)
     output = head.get("output")
     return (output if isinstance(output, str) else ""), entries, bad
 

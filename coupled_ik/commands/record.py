@@ -216,8 +216,13 @@ def run(args: argparse.Namespace) -> int:
         raise
     except BaseException:
         if len(table):
+            held = (
+                f"the samples before the journal stopped ({journal.failed})"
+                if journal.failed
+                else f"the {len(table)} samples received"
+            )
             print(
-                f"coupled-ik record: the {len(table)} samples received are in {journal.path}: "
+                f"coupled-ik record: {held} are in {journal.path}: "
                 f"coupled-ik recover {journal.path}",
                 file=sys.stderr,
             )

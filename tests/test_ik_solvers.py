@@ -65,7 +65,7 @@ def test_analytic_vectorized_batch(right_hand):
 @pytest.mark.parametrize("side", ["right", "left"])
 def test_analytic_one_frame_path_matches_the_vectorized_one(side):
     """One frame (4, 4) takes a scalar path: the same angles and flags as the batch of one,
-    on reachable postures, postures past the limits and fingertips out of reach."""
+    on reachable postures, postures past the limits, fingertips out of reach and NaN."""
     hand = HandModel.default(side)
     analytic = AnalyticFingerSolver(hand)
     rng = np.random.default_rng(11)
@@ -89,10 +89,13 @@ def test_analytic_one_frame_path_matches_the_vectorized_one(side):
             if i % 4 == 3:  # some fingertips moved out of reach
                 T = T.copy()
                 T[:3, 3] *= 1.6
+            if i == 5:  # and a frame that is not finite
+                T = T.copy()
+                T[1, 3] = np.nan
             one, ok_one = analytic.solve_digit(d, T)
             batch, ok_batch = analytic.solve_digit(d, T[None])
             assert one.shape == batch.shape == (1, 4) and ok_one.shape == (1,)
-            np.testing.assert_allclose(one, batch, atol=1e-12, rtol=0)
+            np.testing.assert_allclose(one, batch, atol=1e-12, rtol=0)  # NaN where NaN
             assert ok_one[0] == ok_batch[0]
             flags.add(bool(ok_one[0]))
     assert flags == {True, False}  # both outcomes were exercised

@@ -170,7 +170,7 @@ def _solve_one(G: _DigitGeometry, T: list[list[float]]) -> tuple[list[float], bo
     A, B = _dot(d, e_f), _dot(d, w)
     R = math.hypot(A, B)
     alpha = math.atan2(B, A)
-    delta = math.acos(min(1.0, max(-1.0, G.c / max(R, 1e-12))))
+    delta = math.acos(_clip(G.c / max(R, 1e-12), -1.0, 1.0))
     a0, a1 = alpha - delta, alpha + delta
     a = _wrap(a0 if abs(_wrap(a0 - a_ori)) <= abs(_wrap(a1 - a_ori)) else a1)
     # Rodrigues about e_a by -a: x cos + (e_a x x) sin + e_a (e_a . x)(1 - cos)
@@ -198,11 +198,17 @@ def _solve_one(G: _DigitGeometry, T: list[list[float]]) -> tuple[list[float], bo
     L1, L2 = G.L1, G.L2
     cos2 = (u_n * u_n + u_z * u_z - L1 * L1 - L2 * L2) / (2 * L1 * L2)
     reachable = abs(cos2) <= 1.0 + 1e-9
-    th2 = math.acos(min(1.0, max(-1.0, cos2)))
+    th2 = math.acos(_clip(cos2, -1.0, 1.0))
     th1 = math.atan2(u_n, u_z) - math.atan2(L2 * math.sin(th2), L1 + L2 * math.cos(th2))
     q = [a, th1, th2, phi - th1 - th2]
     inside = all(lo - 1e-9 <= x <= hi + 1e-9 for x, lo, hi in zip(q, lower, upper))
-    return [min(hi, max(lo, x)) for x, lo, hi in zip(q, lower, upper)], reachable and inside
+    return [_clip(x, lo, hi) for x, lo, hi in zip(q, lower, upper)], reachable and inside
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    """``x`` clipped to [lo, hi] as ``np.clip`` does it: a NaN stays NaN (min and max would
+    not)."""
+    return lo if x < lo else hi if x > hi else x
 
 
 def _dot(a, b) -> float:

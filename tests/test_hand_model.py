@@ -241,3 +241,12 @@ def test_generated_files_compare_up_to_rounding(tmp_path):
     urdf.write_text(urdf.read_text().replace('radius="0.0075000000000001"', 'radius="0.008"'))
     assert stale_files(tmp_path) == ["hand/right.urdf"]
     assert regenerate(tmp_path) == [urdf]
+
+
+def test_regen_command_writes_only_what_is_stale(tmp_path, capsys):
+    from coupled_ik.cli import main
+
+    assert main(["regen", "--root", str(tmp_path)]) == 0
+    assert "wrote" in capsys.readouterr().out
+    assert main(["regen", "--root", str(tmp_path)]) == 0
+    assert capsys.readouterr().out.strip() == f"{tmp_path}: every generated file is current"

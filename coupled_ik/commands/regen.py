@@ -1,4 +1,6 @@
-"""``coupled-ik regen``: rewrite the generated URDFs and profiles under ``robots/``."""
+"""``coupled-ik regen``: rewrite the generated URDFs and profiles under ``robots/`` that are
+missing or stale (numbers compared up to float rounding:
+:func:`~coupled_ik.models.robots.same_up_to_rounding`)."""
 
 from __future__ import annotations
 
@@ -18,6 +20,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    for path in regenerate(args.root):
+    written = regenerate(args.root)
+    for path in written:
         print(f"wrote {path}")
+    if not written:
+        print(f"{args.root}: every generated file is current")
     return 0

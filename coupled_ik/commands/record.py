@@ -207,12 +207,12 @@ def run(args: argparse.Namespace) -> int:
     sensors = common.load_sensors(args.sensors)
     journal = Journal(output)  # refuses to start over an unfinished recording's journal
     table = RecordingTable()
-    written = False
+    done_with_journal = False  # the samples are written (or there are none, or an abort)
     try:
         code, failure = _record(args, output, sensors, table, journal)
-        written = True  # or nothing to write
+        done_with_journal = True
     except KeyboardInterrupt:  # a second Ctrl-C: abort, nothing kept
-        written = True
+        done_with_journal = True
         raise
     except BaseException:
         if len(table):
@@ -227,10 +227,10 @@ def run(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
         else:
-            written = True
+            done_with_journal = True
         raise
     finally:
-        journal.close(remove=written)
+        journal.close(remove=done_with_journal)
     if failure is not None:  # the device gave up: what it sent is written, then the error
         raise failure
     return code

@@ -87,9 +87,15 @@ def test_journal_lines_and_what_cannot_be_read(tmp_path):
     path = journal_path(out)
     assert path.name == "rec.csv.journal"
     with open(path, "a") as f:
-        f.write('{"not": "a sample"}\n[1.0, null, null, 1, null, {}, {}]\n[2.0, nu')
+        f.write('{"not": "names"}\n[1.0, null, null, 1, null, [1.0], [2.0]]\n')
+        f.write("[1.0, null, null, 1, null, [1.0, 2.0], [3.0]]\n")  # 2 raw values, 1 name
+        f.write('{"raw": ["a", "b"], "angles": []}\n[1.5, null, null, 1, null, [1.0, 2.0], []]\n')
+        f.write("[2.0, nu")
     name, entries, bad = read_journal(path)
-    assert name == "rec.csv" and len(entries) == 4 and bad == [5, 7]
+    # lines 1-6: the header, names, a sample, names (a channel appeared), two samples
+    assert name == "rec.csv" and len(entries) == 4 and bad == [7, 8, 9, 12]
+    assert set(entries[2].angles) == {"index_f_joint", "thumb_rotate_joint"}
+    assert entries[-1].raw == {"a": 1.0, "b": 2.0} and entries[-1].angles == {}
     # a journal that is there refuses a new recording to the same output
     with pytest.raises(RecordingError, match="did not finish"):
         Journal(out)

@@ -10,10 +10,13 @@ Ctrl-C, the device giving up) writes the recording and deletes the journal; a se
 would have written from those samples.
 
 Format: JSON Lines. The first line is a header ``{"coupled_ik_record_journal": 1, "output":
-...}``; then one line per sample, ``[time, device_time, received_time, ok, reason, raw,
-angles]`` (seconds on the host's monotonic clock and the board's, ``null`` where unknown;
-``raw`` and ``angles`` objects of glove joint -> value, counts and rad). NaN is written as
-``NaN``. The last line may be cut short by the crash: it is skipped and counted.
+...}``. A names line ``{"raw": [glove joints], "angles": [glove joints]}`` gives the channels
+of the sample lines after it (written again when they change); a sample line is ``[time,
+device_time, received_time, ok, reason, raw values, angle values]`` (seconds on the host's
+monotonic clock and the board's, ``null`` where unknown; counts and rad in the order of the
+names). NaN is written as ``NaN``. About 300 bytes a sample with 10 raw and 10 angle
+channels (10 MB a minute at 500 Hz). The last line may be cut short by the crash: it is
+skipped and counted.
 """
 
 from __future__ import annotations
@@ -69,22 +72,28 @@ class Journal:
         self._dumps = json.JSONEncoder(separators=(",", ":")).encode
         self._file.write(self._dumps({FORMAT_KEY: VERSION, "output": output.name}) + "\n")
         self._synced = clock()
+        self._names: tuple[tuple[str, ...], tuple[str, ...]] | None = None
         self.failed: str | None = None
 
     def add(self, sample, converted) -> None:
         """One sample (a GloveSample and its conversion), on disk within a second."""
         if self.failed is not None:
             return
+        raw, angles = converted.raw, converted.angles
+        names = (tuple(raw), tuple(angles))
         line = [
             sample.time,
             sample.device_time,
             sample.received_time,
             1 if converted.ok else 0,
             converted.reason,
-            converted.raw,
-            converted.angles,
+            list(raw.values()),
+            list(angles.values()),
         ]
         try:
+            if names != self._names:
+                self._file.write(self._dumps({"raw": names[0], "angles": names[1]}) + "\n")
+                self._names = names
             self._file.write(self._dumps(line) + "\n")
             if self._clock() - self._synced >= SYNC_INTERVAL:
                 self.sync()
@@ -175,17 +184,25 @@ def _read(path: Path, f) -> tuple[str, list[JournalEntry], list[int]]:
             line=1,
         )
     entries, bad = [], []
+    raw_names = angle_names = None  # from the last names line
     for number, text in lines:
         try:
-            t, dev, rec, ok, reason, raw, angles = json.loads(text)
+            item = json.loads(text)
+            if isinstance(item, dict):
+                raw_names = [str(n) for n in item["raw"]]
+                angle_names = [str(n) for n in item["angles"]]
+                continue
+            t, dev, rec, ok, reason, raw, angles = item
+            if raw_names is None or len(raw) != len(raw_names) or len(angles) != len(angle_names):
+                raise ValueError("values do not match the names")
             entry = JournalEntry(
                 JournalSample(float(t), _opt(dev), _opt(rec)),
                 bool(ok),
                 None if reason is None else str(reason),
-                {str(k): float(v) for k, v in raw.items()},
-                {str(k): float(v) for k, v in angles.items()},
+                dict(zip(raw_names, map(float, raw))),
+                dict(zip(angle_names, map(float, angles))),
             )
-        except (ValueError, TypeError, AttributeError):
+        except (ValueError, TypeError, KeyError):
             bad.append(number)
             continue
         entries.append(entry)

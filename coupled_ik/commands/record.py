@@ -284,21 +284,32 @@ def _record(
         )
     columns = write_recording(output, table)
     print(f"{args.port} -> {output}")
-    span = float(columns["time"][-1]) if len(table) > 1 else 0.0
-    rate = (len(table) - 1) / span if span > 0 else math.nan
-    print(
-        f"  {len(table)} samples in {elapsed:.2f} s ({rate:.1f} Hz by the timestamps), "
-        f"invalid {table.invalid}"
-    )
+    counts, reasons = summary(table, columns, f"in {elapsed:.2f} s")
+    print(counts)
     print(f"  device: {live.device_counts(stats)}")
-    if table.invalid_reasons:
-        print(f"  invalid samples by reason: {live.count_reasons(table.invalid_reasons)}")
+    if reasons:
+        print(reasons)
     if sensors is None and table.raw:
         print("  raw columns only: give --sensors FILE to add calibrated angles (rad)")
     if table.time_adjusted:
         print(f"  timestamps moved forward to keep time increasing: {table.time_adjusted}")
     sys.stdout.flush()
     return 0, failure
+
+
+def summary(table: RecordingTable, columns: dict, took: str | None = None) -> tuple[str, str]:
+    """The summary lines of a written recording: the sample count, the time it ``took``
+    (default: the span of its timestamps), the rate by the timestamps and the invalid count;
+    and the invalid samples by reason ("" when there are none)."""
+    span = float(columns["time"][-1]) if len(table) > 1 else 0.0
+    rate = (len(table) - 1) / span if span > 0 else math.nan
+    took = f"over {span:.2f} s" if took is None else took
+    counts = (
+        f"  {len(table)} samples {took} ({rate:.1f} Hz by the timestamps), invalid {table.invalid}"
+    )
+    reasons = table.invalid_reasons
+    by_reason = f"  invalid samples by reason: {live.count_reasons(reasons)}" if reasons else ""
+    return counts, by_reason
 
 
 def write_recording(output: Path, table: RecordingTable) -> dict:

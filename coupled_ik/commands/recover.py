@@ -11,13 +11,12 @@ delete it (``--remove`` deletes it once the recording is written).
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
 from coupled_ik.commands import live
 from coupled_ik.commands.journal import SUFFIX, read_journal
 from coupled_ik.commands.live import Converted
-from coupled_ik.commands.record import RecordingTable, write_recording
+from coupled_ik.commands.record import RecordingTable, summary, write_recording
 from coupled_ik.errors import RecordingError
 
 
@@ -54,15 +53,10 @@ def run(args: argparse.Namespace) -> int:
     for e in entries:
         table.add(e.sample, Converted(e.angles, e.raw, e.ok, e.reason))
     columns = write_recording(output, table)
-    span = float(columns["time"][-1]) if len(table) > 1 else 0.0
-    rate = (len(table) - 1) / span if span > 0 else math.nan
     print(f"{path} -> {output}")
-    print(
-        f"  {len(table)} samples over {span:.2f} s ({rate:.1f} Hz by the timestamps), "
-        f"invalid {table.invalid}"
-    )
-    if table.invalid_reasons:
-        print(f"  invalid samples by reason: {live.count_reasons(table.invalid_reasons)}")
+    for line in summary(table, columns):
+        if line:
+            print(line)
     if bad:
         shown = ", ".join(str(n) for n in bad[:5]) + (", ..." if len(bad) > 5 else "")
         print(f"  unreadable lines skipped: {len(bad)} (line {shown}; a crash cuts the last one)")

@@ -47,24 +47,25 @@ def _profile_text(profile: HandProfile) -> str:
 def regenerate(root: Path = ROBOTS_DIR) -> list[Path]:
     """Write the generated files under ``root`` that are missing or stale (see
     :func:`same_up_to_rounding`); returns the paths written."""
+    files = generated_files()
     written = []
-    for rel, text in generated_files().items():
-        path = root / rel
-        if path.exists() and same_up_to_rounding(path.read_text(), text):
-            continue
-        write_text_atomic(path, text)
-        written.append(path)
+    for rel in _stale(files, root):
+        write_text_atomic(root / rel, files[rel])
+        written.append(root / rel)
     return written
 
 
 def stale_files(root: Path = ROBOTS_DIR) -> list[str]:
     """Generated files that are missing or differ from what the code generates."""
-    stale = []
-    for rel, text in generated_files().items():
-        path = root / rel
-        if not path.exists() or not same_up_to_rounding(path.read_text(), text):
-            stale.append(rel)
-    return stale
+    return _stale(generated_files(), root)
+
+
+def _stale(files: dict[str, str], root: Path) -> list[str]:
+    return [
+        rel
+        for rel, text in files.items()
+        if not (root / rel).exists() or not same_up_to_rounding((root / rel).read_text(), text)
+    ]
 
 
 _NUMBER = re.compile(r"([-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?)")

@@ -11,7 +11,7 @@
 #
 # A benchmark is a module benchmarks/<name>.py with a --quick option; add yours to BENCHMARKS.
 
-BENCHMARKS ?= speed stream_latency accuracy drift study_replica
+BENCHMARKS ?= speed stream_latency accuracy drift study_replica hand_origins
 KDL_PYTHON ?= /usr/bin/python3
 BENCH_STAMP := $(VENV)/.bench-installed
 

@@ -141,6 +141,124 @@ def test_a_straight_finger_identifies_its_length_but_not_the_segments(glove):
     assert seg.max_abs_correlation() > 0.5  # only their length-weighted sum is known
 
 
+ORIGIN_OFFSETS_MM = {  # the true hand's origins minus the default profile's (palm axes)
+    "thumb": (2.0, -3.0, 1.0),
+    "index": (3.0, -2.0, 4.0),
+    "middle": (-4.0, 2.5, -3.0),
+    "ring": (2.5, 3.0, 3.5),
+    "little": (-3.0, -2.0, -4.0),
+}
+
+
+def hand_with_moved_origins(side: str) -> HandProfile:
+    """The default profile scaled per digit, every origin moved by ORIGIN_OFFSETS_MM (the
+    hand's own palm axes: for a left hand, x mirrored in the profile's right-hand numbers)."""
+    truth = {"thumb": 1.04, "index": 0.94, "middle": 1.06, "ring": 0.97, "little": 1.05}
+    p = defaults.scaled_digits(HandProfile.default(side), truth, "t")
+    mirror = -1.0 if side == "left" else 1.0
+    digits = {
+        d: dataclasses.replace(
+            g,
+            origin=tuple(
+                np.add(g.origin, np.multiply(ORIGIN_OFFSETS_MM[d], (mirror, 1, 1)) * 1e-3)
+            ),
+        )
+        for d, g in p.digits.items()
+    }
+    return dataclasses.replace(p, digits=digits)
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_fitted_origins_find_the_palm_and_reach_the_tips(side):
+    """Origins 4-6 mm off. With the origins fitted, each long finger's origin comes within
+    1.5 mm of the truth across the finger (x) and through the palm (y); along the finger (z)
+    the free motion tells only the sum of the origin's z and the finger's length (a straight
+    finger's tip is at their sum), and that sum comes within 1.5 mm. The fingertip residual
+    drops below 0.3 mm, and the thumb's CMC origin (not fitted by default) stays put."""
+    truth = hand_with_moved_origins(side)
+    hand = HandModel.from_profile(truth)
+    glove = GloveModel.default(side=side)
+    motion = protocols.sizing_motion(hand, duration=8.0, rate=50.0, seed=7)
+    cols = synth.simulate_recording(
+        hand, glove, default_alignment(side), motion, noise=math.radians(0.3), seed=8
+    )
+    rec = as_recording(cols)
+    base = HandProfile.default(side)
+    scales = fit_hand_from_recording(rec, glove, None, base)
+    with warnings.catch_warnings():
+        # along the finger about half the prior SD is left: reported as not identified
+        warnings.simplefilter("ignore", UnidentifiedScaleWarning)
+        fitted = fit_hand_from_recording(rec, glove, None, base, origin_sd_m=0.005)
+    assert scales.origins == () and {o.digit for o in fitted.origins} == set(DIGITS[1:])
+    for d in DIGITS[1:]:
+        err = 1000 * np.subtract(fitted.profile.digits[d].origin, truth.digits[d].origin)
+        length_err = 1000 * (fitted.profile.digits[d].length - truth.digits[d].length)
+        assert np.abs(err[:2]).max() < 1.5 and abs(err[2] + length_err) < 1.5, (d, err)
+        assert fitted.tip_rms_m[d] < 0.0003 < scales.tip_rms_m[d], d
+        offset = fitted.origin_offsets_m[d]  # the hand's palm axes
+        moved = np.subtract(fitted.profile.digits[d].origin, base.digits[d].origin)
+        np.testing.assert_allclose(offset * ((-1, 1, 1) if side == "left" else 1), moved)
+    assert fitted.profile.digits["thumb"].origin == base.digits["thumb"].origin
+    report = fitted.report()
+    assert "offset x, y, z [mm]" in report and "mean offset over the digits" in report
+    assert set(fitted.to_dict()["origin_offsets_m"]) == set(DIGITS[1:])
+
+
+def test_the_thumb_origin_is_not_identified_by_free_motion(glove):
+    hand = HandModel.from_profile(hand_with_moved_origins("right"))
+    motion = protocols.sizing_motion(hand, duration=8.0, rate=50.0, seed=7)
+    rec = as_recording(synth.simulate_recording(hand, glove, default_alignment(), motion))
+    with pytest.warns(UnidentifiedScaleWarning, match="thumb origin [xyz]"):
+        result = fit_hand_from_recording(
+            rec, glove, None, None, digits=["thumb"], origin_sd_m=0.005, origin_digits=["thumb"]
+        )
+    assert any(name.startswith("thumb.origin_") for name in result.unidentified)
+    assert result.factors["thumb"] == pytest.approx(1.04, abs=0.03)
+
+
+def test_the_projected_jacobian_matches_finite_differences():
+    """The Jacobian of the residuals with the postures solved out (what the factor and origin
+    fit descends on) against central differences of the residuals themselves, Gaussian and
+    robust."""
+    from coupled_ik.calibration import hand as cal
+    from coupled_ik.ik.analytic import AnalyticFingerSolver
+
+    truth = HandModel.from_profile(hand_with_moved_origins("right"))
+    q = synth.free_motion(truth, duration=2.0, rate=10.0, seed=3).q[:, 4:8]  # the index
+    T = digit_fingertip_frames(hand_with_moved_origins("right"), "index", q)
+    base = HandProfile.default()
+    inv_sigma = np.array([1000.0] * 3 + [1 / math.radians(s) for s in (3, 30, 60)])
+    for robust in (False, True):
+        prob = cal._DigitProblem(
+            cal._Digit.of(base.digits["index"], "index", "right"),
+            T[:, :3, 3].copy(),
+            T[:, :3, :3].copy(),
+            *cal._digit_limits(base, "index"),
+            np.zeros(3, dtype=int),
+            1,
+            inv_sigma,
+            0.1,
+            AnalyticFingerSolver(HandModel.from_profile(base)),
+            "index",
+            3,
+            0.005,
+        )
+        x = np.array([0.97, 0.3, -0.2, 0.5])
+        vp = cal._Projected(prob, prob.closed_form(x), robust)
+        vp.residuals(x)
+        J = vp.jacobian(x)
+        h = 1e-6
+        fd = np.column_stack(
+            [(vp.residuals(x + h * e) - vp.residuals(x - h * e)) / (2 * h) for e in np.eye(4)]
+        )
+        # frames with a joint on a limit are kinks (the joint leaves the limit one way, not
+        # the other): the Jacobian holds it there, central differences average the two sides
+        inside = np.all((vp.q > prob.lo + 1e-6) & (vp.q < prob.hi - 1e-6), axis=1)
+        rows = np.concatenate([np.repeat(inside, 6), np.ones(4, dtype=bool)])  # + the prior
+        assert inside.sum() >= 10
+        np.testing.assert_allclose(J[rows], fd[rows], rtol=1e-3, atol=1e-3 * np.abs(fd).max())
+
+
 # --- sensors ---------------------------------------------------------------------------------
 
 
@@ -377,6 +495,20 @@ def test_bad_input_exits_2_and_writes_nothing(name, tmp_path, capsys):
         (["hand", "--segment", "index.proximal=0.2"], "digits.index.proximal.*plausible range"),
         (["hand", "--segment", "pinky.middle=0.03"], "unknown digit 'pinky'"),
         (["hand", "--segment", "index.tip=0.03"], "expected DIGIT.SEGMENT=M"),
+        (
+            ["hand", "--from-recording", str(EXAMPLES / "sizing.csv"), "--fit-origins"]
+            + ["--origin-sd-mm", "0"],
+            "--origin-sd-mm must be > 0",
+        ),
+        (
+            ["hand", "--from-recording", str(EXAMPLES / "sizing.csv"), "--fit-origins", "pinky"],
+            "unknown digit in --fit-origins 'pinky'",
+        ),
+        (
+            ["hand", "--from-recording", str(EXAMPLES / "sizing.csv"), "--digits", "index"]
+            + ["--fit-origins", "ring"],
+            "--fit-origins ring: not among --digits index",
+        ),
     ],
 )
 def test_bad_options_and_unusable_fits_exit_2(args, message, tmp_path, capsys):
@@ -400,6 +532,29 @@ def test_explicit_segment_lengths_on_a_base_profile(tmp_path, capsys):
     assert p.digits["index"].middle == base.digits["index"].middle
     assert p.digits["ring"] == base.digits["ring"]
     assert "index.proximal=0.047" in capsys.readouterr().out
+
+
+def test_calibrate_hand_fits_the_origins_it_is_asked_to(tmp_path, capsys):
+    rec = str(EXAMPLES / "sizing.csv")
+    base = HandProfile.default()
+    out = tmp_path / "long"
+    assert (
+        main(["calibrate", "hand", "--from-recording", rec, "--fit-origins", "-o", str(out)]) == 0
+    )
+    text = capsys.readouterr().out
+    assert "offset x, y, z [mm]" in text and "prior SD 5.0 mm" in text
+    fitted = HandProfile.load(out / "hand.yaml")
+    assert fitted.digits["thumb"].origin == base.digits["thumb"].origin
+    for d in DIGITS[1:]:  # moved, and by less than the bound (3 SD)
+        moved = np.subtract(fitted.digits[d].origin, base.digits[d].origin)
+        assert 0 < np.abs(moved).max() < 0.015, d
+    out = tmp_path / "index"
+    args = ["calibrate", "hand", "--from-recording", rec, "--fit-origins", "index"]
+    assert main([*args, "--origin-sd-mm", "2", "-o", str(out)]) == 0
+    assert "prior SD 2.0 mm" in capsys.readouterr().out
+    only = HandProfile.load(out / "hand.yaml")
+    assert only.digits["index"].origin != base.digits["index"].origin
+    assert all(only.digits[d].origin == base.digits[d].origin for d in DIGITS if d != "index")
 
 
 def test_hand_fit_with_a_wrong_alignment_is_unusable(tmp_path, capsys):

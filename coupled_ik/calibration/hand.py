@@ -59,7 +59,7 @@ from scipy.spatial.transform import Rotation
 from coupled_ik.errors import CalibrationError, ProfileError, UnknownNameError
 from coupled_ik.models import naming
 from coupled_ik.models.hand import DigitGeometry, HandModel, HandProfile
-from coupled_ik.models.naming import DIGITS, HAND_JOINT_KINDS
+from coupled_ik.models.naming import DIGITS, HAND_JOINT_KINDS, LONG_FINGERS
 from coupled_ik.models.transforms import rpy_to_matrix
 from coupled_ik.models.transforms import skew as _skew
 from coupled_ik.recordings import atomic_open
@@ -69,6 +69,7 @@ __all__ = [
     "SEGMENTS",
     "HandCalibrationWarning",
     "HandFitResult",
+    "OriginEstimate",
     "ScaleEstimate",
     "UnidentifiedScaleWarning",
     "digit_fingertip_frames",
@@ -90,7 +91,11 @@ class HandCalibrationWarning(UserWarning):
 
 
 class UnidentifiedScaleWarning(HandCalibrationWarning):
-    """The data do not determine a scale factor: it stays near the prior (or a bound)."""
+    """The data do not determine a scale factor (or a component of a fitted origin offset): it
+    stays near the prior (or a bound)."""
+
+
+_LEFT_MIRROR = np.array([-1.0, 1.0, 1.0])  # a left hand's palm-frame x, in right-hand numbers
 
 
 # --------------------------------------------------------------------------------------------
@@ -219,6 +224,30 @@ class ScaleEstimate:
     identified: bool
 
 
+@dataclass(frozen=True)
+class OriginEstimate:
+    """The fitted offset of one digit's MCP (thumb: CMC) origin and how well the data
+    determine it, per axis of the palm frame (the hand's own: for a left hand, x mirrored).
+
+    Attributes:
+        digit: the digit.
+        offset_m: fitted origin minus the base profile's (x, y, z), m.
+        prior_sd_m: standard deviation of the prior of each component (m).
+        posterior_sd_m: standard deviation of each component after the data (m).
+        at_bound: per component, True when it ended on its bound
+            (:data:`ORIGIN_BOUND_SDS` prior SDs).
+        identified: per component, ``posterior_sd <= identified_ratio * prior_sd`` and not at
+            a bound.
+    """
+
+    digit: str
+    offset_m: tuple[float, float, float]
+    prior_sd_m: float
+    posterior_sd_m: tuple[float, float, float]
+    at_bound: tuple[bool, bool, bool]
+    identified: tuple[bool, bool, bool]
+
+
 @dataclass(frozen=True, eq=False)
 class HandFitResult:
     """A fitted hand profile with its identifiability report.
@@ -237,6 +266,8 @@ class HandFitResult:
         outlier_frames: per digit, frames whose residual exceeds 5 sigma (RMS over their
             components), left out of the residual statistics.
         sigma_position_m: the position sigma the fit used.
+        origins: one :class:`OriginEstimate` per digit when the origins were fitted, else
+            empty.
     """
 
     profile: HandProfile
@@ -251,6 +282,7 @@ class HandFitResult:
     frames: dict[str, int]
     outlier_frames: dict[str, int]
     sigma_position_m: float
+    origins: tuple[OriginEstimate, ...] = ()
 
     @property
     def factors(self) -> dict[str, float]:
@@ -259,8 +291,17 @@ class HandFitResult:
 
     @property
     def unidentified(self) -> tuple[str, ...]:
-        """Names of the factors the data do not determine."""
-        return tuple(e.name for e in self.estimates if not e.identified)
+        """Names of the factors (``index``) and fitted origin components (``index.origin_x``)
+        the data do not determine."""
+        names = [e.name for e in self.estimates if not e.identified]
+        for o in self.origins:
+            names += [f"{o.digit}.origin_{a}" for a, ok in zip("xyz", o.identified) if not ok]
+        return tuple(names)
+
+    @property
+    def origin_offsets_m(self) -> dict[str, np.ndarray]:
+        """Fitted origin offsets (3,) per digit (m, palm frame); empty when not fitted."""
+        return {o.digit: np.array(o.offset_m) for o in self.origins}
 
     @property
     def digits(self) -> tuple[str, ...]:
@@ -300,6 +341,24 @@ class HandFitResult:
                 f"{1000 * self.tip_max_m[d]:>12.2f} {1000 * self.tip_rms_base_m[d]:>13.2f} "
                 f"{math.degrees(self.flexion_rms_rad[d]):>17.2f} {self.outlier_frames[d]:>14}"
             )
+        if self.origins:
+            lines.append(
+                f"{'origin':<8} {'offset x, y, z [mm]':>22} {'post. SD x, y, z [mm]':>22}  "
+                f"(prior SD {1000 * self.origins[0].prior_sd_m:.1f} mm, palm frame: x radial, "
+                "y dorsal, z distal)"
+            )
+            for o in self.origins:
+                off = ", ".join(f"{1000 * v:+.1f}" for v in o.offset_m)
+                sd = ", ".join(f"{1000 * v:.1f}" for v in o.posterior_sd_m)
+                lines.append(f"{o.digit:<8} {off:>22} {sd:>22}")
+            if len(self.origins) > 1:
+                mean = np.mean([o.offset_m for o in self.origins], axis=0)
+                lines.append(
+                    "mean offset over the digits: "
+                    + ", ".join(f"{1000 * v:+.1f}" for v in mean)
+                    + " mm (an offset the digits share is more likely the glove alignment's "
+                    "translation error: coupled-ik calibrate alignment)"
+                )
         if self.mode == "segment":
             lines.append(f"largest correlation within a digit: {self.max_abs_correlation():.2f}")
         if self.unidentified:
@@ -319,6 +378,21 @@ class HandFitResult:
                 }
                 for e in self.estimates
             },
+            **(
+                {
+                    "origin_offsets_m": {
+                        o.digit: {
+                            "value": [float(v) for v in o.offset_m],
+                            "prior_sd": float(o.prior_sd_m),
+                            "posterior_sd": [float(v) for v in o.posterior_sd_m],
+                            "identified": [bool(v) for v in o.identified],
+                        }
+                        for o in self.origins
+                    }
+                }
+                if self.origins
+                else {}
+            ),
             "tip_rms_m": {d: float(v) for d, v in self.tip_rms_m.items()},
             "frames": dict(self.frames),
         }
@@ -384,11 +458,14 @@ def _right_jacobian_inverse(e: np.ndarray) -> np.ndarray:
 
 @dataclass
 class _DigitProblem:
-    """Least squares over one digit's factors s (k) and postures q (N x 4).
+    """Least squares over one digit's parameters x and postures q (N x 4).
 
-    Residuals per frame: position (3, normalized by sigma_p) and the orientation error
-    ``log(R*^T R)`` in the fingertip frame, as (flexion, yaw, roll) components normalized by
-    their sigmas; then the prior ``(s - 1) / prior_sd``. Analytic Jacobians.
+    The parameters are the factors s (k), then, when the origin is fitted (``n_o`` 3), the
+    offset of the digit's MCP (thumb: CMC) origin in the palm frame in units of its prior SD
+    (``u = offset / origin_sd``). Residuals per frame: position (3, normalized by sigma_p) and
+    the orientation error ``log(R*^T R)`` in the fingertip frame, as (flexion, yaw, roll)
+    components normalized by their sigmas; then the prior ``(s - 1) / prior_sd`` and ``u``.
+    Analytic Jacobians.
     """
 
     geo: _Digit
@@ -403,35 +480,50 @@ class _DigitProblem:
 
     analytic: Any = None  # the closed-form solver of the base profile
     digit: str = ""
+    n_o: int = 0  # 3 when the origin is fitted, else 0
+    origin_sd: float = 0.0  # prior SD of each component of the origin offset (m)
 
     @property
     def n(self) -> int:
         return len(self.P)
 
-    def closed_form(self, s: np.ndarray) -> np.ndarray:
-        """Closed-form postures (N, 4) at factors s (:class:`AnalyticFingerSolver`, its
-        digit geometry scaled), nudged inside the limits."""
-        scale = s[self.groups]
+    def offset(self, x: np.ndarray) -> np.ndarray:
+        """The origin offset (3,) in the palm frame (m) of parameters x (zero if not fitted)."""
+        return x[self.n_s :] * self.origin_sd if self.n_o else np.zeros(3)
+
+    def prior_residuals(self, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([(x[: self.n_s] - 1.0) / self.prior_sd, x[self.n_s :]])
+
+    def prior_precision(self) -> np.ndarray:
+        """The prior's inverse covariance of the parameters (diagonal, as a matrix)."""
+        return np.diag([self.prior_sd**-2.0] * self.n_s + [1.0] * self.n_o)
+
+    def closed_form(self, x: np.ndarray) -> np.ndarray:
+        """Closed-form postures (N, 4) at parameters x (:class:`AnalyticFingerSolver`, its
+        digit geometry scaled; an origin offset moves the targets the other way), nudged
+        inside the limits."""
+        scale = x[self.groups]
         solver = copy.copy(self.analytic)
         G = copy.copy(solver.geometry[self.digit])
         G.L1, G.L2 = G.L1 * scale[0], G.L2 * scale[1]
         G.t = G.t * scale[2]
         solver.geometry = {self.digit: G}
         T = np.zeros((self.n, 4, 4))
-        T[:, :3, :3], T[:, :3, 3], T[:, 3, 3] = self.R, self.P, 1.0
+        T[:, :3, :3], T[:, :3, 3], T[:, 3, 3] = self.R, self.P - self.offset(x), 1.0
         q, _ = solver.solve_digit(self.digit, T)
         return np.clip(q, self.lo + 1e-4, self.hi - 1e-4)
 
     def evaluate(
-        self, s: np.ndarray, q: np.ndarray, jacobian: bool = True, frames: Any = slice(None)
+        self, x: np.ndarray, q: np.ndarray, jacobian: bool = True, frames: Any = slice(None)
     ):
-        """Residuals (N, 6) and, with ``jacobian``, d r / d q (N, 6, 4), d r / d s (N, 6, k).
+        """Residuals (N, 6) and, with ``jacobian``, d r / d q (N, 6, 4), d r / d x (N, 6, k).
 
         ``frames`` selects the target frames that the rows of ``q`` belong to.
         """
         g = self.geo
         P, Rt = self.P[frames], self.R[frames]
-        scale = s[self.groups]
+        scale = x[self.groups]
+        origin = g.origin + self.offset(x)
         z = np.array([0.0, 0.0, 1.0])
         Ra = g.R0 @ _rot(g.e_abd, q[:, 0])
         R1 = Ra @ _rot(g.e_flex, q[:, 1])
@@ -441,7 +533,7 @@ class _DigitProblem:
         seg1 = g.lengths[0] * (R1 @ z)  # unscaled segment vectors in the palm frame
         seg2 = g.lengths[1] * (R2 @ z)
         seg3 = R3 @ tip0
-        p_pip = g.origin + scale[0] * seg1
+        p_pip = origin + scale[0] * seg1
         p_dip = p_pip + scale[1] * seg2
         p = p_dip + scale[2] * seg3
         E = np.einsum("nji,njk->nik", Rt, R3)  # R*^T R
@@ -461,19 +553,23 @@ class _DigitProblem:
             ],
             axis=2,
         )  # (N, 3, 4) joint axes in the palm frame
-        points = np.stack([np.broadcast_to(g.origin, (n, 3))] * 2 + [p_pip, p_dip], axis=2)
+        points = np.stack([np.broadcast_to(origin, (n, 3))] * 2 + [p_pip, p_dip], axis=2)
         Jp = np.cross(w, (p[:, :, None] - points), axis=1)
         Jo = _right_jacobian_inverse(e) @ np.einsum("nji,njk->nik", R3, w)  # local frame
         Jq = np.concatenate([Jp, Jo[:, order]], axis=1) * self.inv_sigma[None, :, None]
         Js_seg = np.stack([seg1, seg2, seg3], axis=2)  # (N, 3, 3): d p / d scale per segment
-        Js = np.zeros((n, 6, self.n_s))
+        Js = np.zeros((n, 6, self.n_s + self.n_o))
         for j in range(3):
             Js[:, :3, self.groups[j]] += Js_seg[:, :, j]
+        if self.n_o:  # d p / d u: the prior SD along each palm axis
+            Js[:, :3, self.n_s :] = np.eye(3) * self.origin_sd
         Js[:, :3] *= self.inv_sigma[0]
         return r, Jq, Js
 
 
 _HUBER_SCALE = 3.0  # residual (sigmas) where the soft-L1 loss stops being quadratic
+ORIGIN_BOUND_SDS = 3.0
+"""Bound of each component of a fitted origin offset, in prior SDs."""
 
 
 def _robust(r: np.ndarray, robust: bool) -> tuple[np.ndarray, float]:
@@ -484,8 +580,8 @@ def _robust(r: np.ndarray, robust: bool) -> tuple[np.ndarray, float]:
     return 1.0 / np.sqrt(1.0 + z), float(np.sum(2.0 * _HUBER_SCALE**2 * (np.sqrt(1.0 + z) - 1.0)))
 
 
-def _frame_costs(prob: _DigitProblem, s: np.ndarray, q: np.ndarray, robust: bool) -> np.ndarray:
-    r = prob.evaluate(s, q, jacobian=False)
+def _frame_costs(prob: _DigitProblem, x: np.ndarray, q: np.ndarray, robust: bool) -> np.ndarray:
+    r = prob.evaluate(x, q, jacobian=False)
     if robust:
         z = (r / _HUBER_SCALE) ** 2
         return np.sum(2.0 * _HUBER_SCALE**2 * (np.sqrt(1.0 + z) - 1.0), axis=1)
@@ -494,14 +590,14 @@ def _frame_costs(prob: _DigitProblem, s: np.ndarray, q: np.ndarray, robust: bool
 
 def _solve_postures(
     prob: _DigitProblem,
-    s: np.ndarray,
+    x: np.ndarray,
     q: np.ndarray,
     *,
     robust: bool,
     max_iterations: int = 30,
     frames: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Postures (N, 4) minimizing each frame's (robust) cost at factors ``s``.
+    """Postures (N, 4) minimizing each frame's (robust) cost at parameters ``x``.
 
     Frames are independent: a bounded Levenberg-Marquardt with a damping per frame, batched
     over the frames (4x4 solves). Joints on a bound whose gradient points out of the box are
@@ -512,7 +608,7 @@ def _solve_postures(
     eye4 = np.eye(4)
 
     def frame_cost(q_, frames=slice(None)):
-        r_ = prob.evaluate(s, q_, jacobian=False, frames=frames)
+        r_ = prob.evaluate(x, q_, jacobian=False, frames=frames)
         if robust:
             z = (r_ / _HUBER_SCALE) ** 2
             return np.sum(2.0 * _HUBER_SCALE**2 * (np.sqrt(1.0 + z) - 1.0), axis=1)
@@ -525,7 +621,7 @@ def _solve_postures(
         if len(idx) == 0:
             break
         qa = q[idx]
-        r, Jq, _ = prob.evaluate(s, qa, frames=idx)
+        r, Jq, _ = prob.evaluate(x, qa, frames=idx)
         w, _ = _robust(r, robust)
         H = np.einsum("nri,nr,nrj->nij", Jq, w, Jq)
         g = np.einsum("nri,nr,nr->ni", Jq, w, r)
@@ -559,64 +655,108 @@ def _pseudo_residuals(r: np.ndarray, robust: bool) -> np.ndarray:
     """Residuals whose sum of squares is the robust cost (soft-L1)."""
     if not robust:
         return r
-    z = (r / _HUBER_SCALE) ** 2
-    return np.sign(r) * _HUBER_SCALE * np.sqrt(2.0 * (np.sqrt(1.0 + z) - 1.0))
+    # sign(r) c sqrt(2 (sqrt(1 + z) - 1)), z = (r / c)^2, in a form exact for small r
+    return r * np.sqrt(2.0 / (1.0 + np.sqrt(1.0 + (r / _HUBER_SCALE) ** 2)))
+
+
+def _pseudo_slope(r: np.ndarray, robust: bool) -> np.ndarray:
+    """d :func:`_pseudo_residuals` / d r, elementwise."""
+    if not robust:
+        return np.ones_like(r)
+    root = np.sqrt(1.0 + (r / _HUBER_SCALE) ** 2)
+    return np.sqrt((1.0 + root) / 2.0) / root
+
+
+class _Projected:
+    """One digit's residuals as a function of its parameters x alone, the postures solved
+    out at each x (variable projection), and their Jacobian.
+
+    Args:
+        prob: the digit's problem.
+        q: postures to start from (N, 4); each evaluation starts from the last one's.
+        robust: soft-L1 pseudo-residuals.
+    """
+
+    def __init__(self, prob: _DigitProblem, q: np.ndarray, robust: bool):
+        self.prob, self.robust = prob, robust
+        self.q, self.x = q, None  # the last postures and the parameters they belong to
+
+    def postures(self, x: np.ndarray) -> np.ndarray:
+        # two starts per frame, the best kept: the last postures (smooth in x) and the closed
+        # form at x; a straight PIP on its limit is a local minimum between the two IK
+        # branches that a warm start alone cannot leave when the finger grows
+        prob, robust = self.prob, self.robust
+        warm = _solve_postures(prob, x, self.q.copy(), robust=robust)
+        on_limit = np.flatnonzero(
+            np.any((warm[:, 1:] <= prob.lo[1:] + 1e-6) | (warm[:, 1:] >= prob.hi[1:] - 1e-6), 1)
+        )
+        if len(on_limit):
+            fresh = _solve_postures(prob, x, prob.closed_form(x), robust=robust, frames=on_limit)
+            better = _frame_costs(prob, x, fresh, robust) < _frame_costs(prob, x, warm, robust)
+            warm[better] = fresh[better]
+        self.q, self.x = warm, np.array(x, dtype=float)
+        return warm
+
+    def residuals(self, x: np.ndarray) -> np.ndarray:
+        r = self.prob.evaluate(x, self.postures(x), jacobian=False)
+        return np.concatenate(
+            [_pseudo_residuals(r, self.robust).ravel(), self.prob.prior_residuals(x)]
+        )
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        """d residuals / d x with the postures following x: each frame's Jacobian in x
+        projected off the span of its free joints' (the postures move to keep their gradient
+        zero; a joint resting on a limit stays there), Gauss-Newton on the pseudo-residuals."""
+        prob = self.prob
+        q = self.q if self.x is not None and np.array_equal(self.x, x) else self.postures(x)
+        r, Jq, Jx = prob.evaluate(x, q)
+        slope = _pseudo_slope(r, self.robust)[:, :, None]
+        free = (q > prob.lo + 1e-6) & (q < prob.hi - 1e-6)
+        Jq, Jx = Jq * slope * free[:, None, :], Jx * slope
+        H = np.einsum("nri,nrj->nij", Jq, Jq)
+        damp = 1e-9 * np.einsum("nii->ni", H).max(axis=1, keepdims=True) + 1e-12  # rank safety
+        H += np.where(free, damp, 1.0)[:, :, None] * np.eye(4)
+        Jx = Jx - Jq @ np.linalg.solve(H, np.einsum("nri,nrj->nij", Jq, Jx))
+        prior = np.diag([1.0 / prob.prior_sd] * prob.n_s + [1.0] * prob.n_o)
+        return np.vstack([Jx.reshape(-1, Jx.shape[2]), prior])
 
 
 def _fit_factors(
     prob: _DigitProblem, q: np.ndarray, *, bounds: tuple[float, float], robust: bool
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Factors minimizing the cost with the postures solved out (variable projection)."""
-    state = {"q": q}
-
-    def postures(s: np.ndarray) -> np.ndarray:
-        # two starts per frame, the best kept: the last postures (smooth in s) and the closed
-        # form at s; a straight PIP on its limit is a local minimum between the two IK
-        # branches that a warm start alone cannot leave when the finger grows
-        warm = _solve_postures(prob, s, state["q"].copy(), robust=robust)
-        on_limit = np.flatnonzero(
-            np.any((warm[:, 1:] <= prob.lo[1:] + 1e-6) | (warm[:, 1:] >= prob.hi[1:] - 1e-6), 1)
-        )
-        if len(on_limit):
-            fresh = _solve_postures(prob, s, prob.closed_form(s), robust=robust, frames=on_limit)
-            better = _frame_costs(prob, s, fresh, robust) < _frame_costs(prob, s, warm, robust)
-            warm[better] = fresh[better]
-        return warm
-
-    def residuals(s: np.ndarray) -> np.ndarray:
-        q_s = postures(s)
-        state["q"] = q_s
-        r = prob.evaluate(s, q_s, jacobian=False)
-        return np.concatenate([_pseudo_residuals(r, robust).ravel(), (s - 1.0) / prob.prior_sd])
-
-    s0 = np.ones(prob.n_s)
+    """Parameters (factors, then the origin offset if fitted) minimizing the cost with the
+    postures solved out (:class:`_Projected`), and the postures there."""
+    vp = _Projected(prob, q, robust)
+    k, m = prob.n_s, prob.n_o
     fit = least_squares(
-        residuals,
-        s0,
-        bounds=(np.full(prob.n_s, bounds[0]), np.full(prob.n_s, bounds[1])),
+        vp.residuals,
+        np.concatenate([np.ones(k), np.zeros(m)]),
+        jac=vp.jacobian,
+        bounds=(
+            np.concatenate([np.full(k, bounds[0]), np.full(m, -ORIGIN_BOUND_SDS)]),
+            np.concatenate([np.full(k, bounds[1]), np.full(m, ORIGIN_BOUND_SDS)]),
+        ),
         method="trf",
-        diff_step=1e-3,
-        x_scale=0.05,
+        x_scale=np.concatenate([np.full(k, 0.05), np.full(m, 0.5)]),  # half a prior SD
         xtol=1e-5,
         ftol=1e-8,
-        max_nfev=40,
+        max_nfev=40 if m == 0 else 60,
     )
-    s = fit.x
-    return s, postures(s)
+    return fit.x, vp.postures(fit.x)
 
 
-def _factor_covariance(prob: _DigitProblem, s: np.ndarray, q: np.ndarray, robust: bool):
-    """Covariance of the factors: the Schur complement of the Gauss-Newton Hessian with the
-    joints that rest on a bound held fixed (the Laplace approximation under active bounds),
-    the prior included."""
-    r, Jq, Js = prob.evaluate(s, q)
+def _factor_covariance(prob: _DigitProblem, x: np.ndarray, q: np.ndarray, robust: bool):
+    """Covariance of the parameters (factors, origin offset in prior SDs): the Schur
+    complement of the Gauss-Newton Hessian with the joints that rest on a bound held fixed
+    (the Laplace approximation under active bounds), the prior included."""
+    r, Jq, Js = prob.evaluate(x, q)
     w, _ = _robust(r, robust)
     tol = 1e-4
     free = ((q - prob.lo) > tol) & ((prob.hi - q) > tol)
     Jq = Jq * free[:, None, :]
     Hqq = np.einsum("nri,nr,nrj->nij", Jq, w, Jq) + np.where(free, 0.0, 1.0)[:, :, None] * np.eye(4)
     Hqs = np.einsum("nri,nr,nrj->nij", Jq, w, Js)
-    Hss = np.einsum("nri,nr,nrj->ij", Js, w, Js) + np.eye(prob.n_s) / prob.prior_sd**2
+    Hss = np.einsum("nri,nr,nrj->ij", Js, w, Js) + prob.prior_precision()
     X = np.linalg.solve(Hqq + 1e-9 * np.eye(4), Hqs)
     S = Hss - np.einsum("nij,nik->jk", Hqs, X)
     S = 0.5 * (S + S.T)
@@ -638,9 +778,12 @@ def fit_hand_scales(
     robust: bool = True,
     identified_ratio: float = 0.5,
     min_frames: int = 10,
+    origin_sd_m: float | None = None,
+    origin_digits: Sequence[str] = LONG_FINGERS,
     progress: bool = False,
 ) -> HandFitResult:
-    """Fit segment-length scale factors of ``base`` to measured fingertip frames.
+    """Fit segment-length scale factors of ``base`` (and, optionally, its digits' MCP origins)
+    to measured fingertip frames.
 
     Args:
         T_palm_tips: per digit, (N, 4, 4) measured fingertip frames in the palm frame (glove
@@ -658,6 +801,13 @@ def fit_hand_scales(
         identified_ratio: a factor counts as identified when its posterior SD is at most
             this fraction of the prior SD.
         min_frames: fewest finite frames per digit.
+        origin_sd_m: fit the MCP origins of ``origin_digits`` too, with a Gaussian prior of
+            this SD (m) per palm axis around the base profile's, bounded at
+            :data:`ORIGIN_BOUND_SDS` SDs; None keeps every origin (the default).
+        origin_digits: the digits whose origins are fitted (with ``origin_sd_m``); default
+            the long fingers: the thumb's CMC origin is not identified by free motion (its
+            x stays at the prior) and fitting it did not make the thumb's joint angles
+            better (benchmarks/results/hand_origins.md).
         progress: show a progress bar over the digits.
 
     Returns:
@@ -669,8 +819,8 @@ def fit_hand_scales(
             options.
 
     Warns:
-        UnidentifiedScaleWarning: a factor the data do not determine (or that ended on a
-            bound).
+        UnidentifiedScaleWarning: a factor or an origin component the data do not determine
+            (or that ended on a bound).
     """
     base = HandProfile.default() if base is None else base
     if mode not in MODES:
@@ -689,6 +839,10 @@ def fit_hand_scales(
             raise CalibrationError(f"{name} must be > 0, got {v!r}")
     if not math.isfinite(prior_sd) or not math.isfinite(sigma_position_m):
         raise CalibrationError("prior_sd and sigma_position_m must be finite")
+    if origin_sd_m is not None and not (origin_sd_m > 0 and math.isfinite(origin_sd_m)):
+        raise CalibrationError(f"origin_sd_m must be > 0 and finite, or None; got {origin_sd_m!r}")
+    origin_digits = () if origin_sd_m is None else tuple(origin_digits)
+    naming.check_digits(origin_digits, "digit in origin_digits")
     if not T_palm_tips:
         raise CalibrationError("no fingertip frames to fit the hand to")
     naming.check_digits(T_palm_tips)
@@ -716,6 +870,7 @@ def fit_hand_scales(
         iterator = tqdm(digits, desc="hand fit", unit="digit", leave=False)
 
     factors: dict[str, np.ndarray] = {}
+    offsets: dict[str, np.ndarray] = {}  # the fitted origin offsets (palm frame, m)
     covs: dict[str, np.ndarray] = {}
     tip_rms, tip_max, flex_rms, base_rms, frames, outliers = {}, {}, {}, {}, {}, {}
     for d in iterator:
@@ -746,10 +901,12 @@ def fit_hand_scales(
             float(prior_sd),
             analytic,
             d,
+            3 if d in origin_digits else 0,
+            0.0 if origin_sd_m is None else float(origin_sd_m),
         )
         n = prob.n
         # start: the closed-form postures of the base profile, nudged inside the limits
-        s1 = np.ones(n_s)
+        s1 = np.concatenate([np.ones(n_s), np.zeros(prob.n_o)])
         q0 = prob.closed_form(s1)
         # stage 1: postures alone at the prior's factors (the base profile's residual)
         q1 = _solve_postures(prob, s1, q0, robust=robust)
@@ -757,8 +914,8 @@ def fit_hand_scales(
         base_rms[d] = float(np.sqrt(np.mean(np.sum((r1[:, :3] / inv_sigma[:3]) ** 2, axis=1))))
         # stage 2: the factors by variable projection: an outer least squares over the
         # k factors whose residuals are those of the postures re-solved at each trial
-        s, q = _fit_factors(prob, q1, bounds=(lo_s, hi_s), robust=robust)
-        r = prob.evaluate(s, q, jacobian=False)
+        x, q = _fit_factors(prob, q1, bounds=(lo_s, hi_s), robust=robust)
+        r = prob.evaluate(x, q, jacobian=False)
         # residuals over the inlier frames (an outlier: beyond 5 sigma, counted apart)
         chi = np.sqrt(np.mean(r[:, inv_sigma > 0] ** 2, axis=1))
         inlier = chi <= 5.0
@@ -771,13 +928,27 @@ def fit_hand_scales(
         flex = r[inlier, 3] / inv_sigma[3] if inv_sigma[3] > 0 else np.zeros(1)
         flex_rms[d] = float(np.sqrt(np.mean(flex**2)))
         frames[d] = n
-        factors[d] = s
-        covs[d] = _factor_covariance(prob, s, q, robust)
+        factors[d] = x[:n_s]
+        offsets[d] = prob.offset(x)
+        covs[d] = _factor_covariance(prob, x, q, robust)
 
-    estimates, blocks = [], []
+    estimates, blocks, origins = [], [], []
     for d in digits:
         C = covs[d]
-        blocks.append(C)
+        blocks.append(C[:n_s, :n_s])
+        if d in origin_digits:
+            u, sd_u = offsets[d] / origin_sd_m, np.sqrt(np.clip(np.diag(C)[n_s:], 0.0, None))
+            bound = np.abs(u) >= ORIGIN_BOUND_SDS - 1e-3
+            origins.append(
+                OriginEstimate(
+                    d,
+                    tuple(offsets[d].tolist()),
+                    float(origin_sd_m),
+                    tuple((sd_u * origin_sd_m).tolist()),
+                    tuple(bound.tolist()),
+                    tuple(((sd_u <= identified_ratio) & ~bound).tolist()),
+                )
+            )
         for j in range(n_s):
             name, digit, segs = names[len(estimates)]
             value = float(factors[d][j])
@@ -795,8 +966,10 @@ def fit_hand_scales(
             scaled[d] = g
             continue
         f = factors[d][groups]
+        o = offsets[d] * (_LEFT_MIRROR if base.side == "left" else 1.0)  # right-hand numbers
         scaled[d] = dataclasses.replace(
             g,
+            origin=tuple((np.asarray(g.origin, dtype=float) + o).tolist()),
             proximal=g.proximal * f[0],
             middle=g.middle * f[1],
             distal=g.distal * f[2],
@@ -816,18 +989,26 @@ def fit_hand_scales(
         frames=frames,
         outlier_frames=outliers,
         sigma_position_m=float(sigma_position_m),
+        origins=tuple(origins),
     )
-    bad = [e for e in estimates if not e.identified]
+    bad = [
+        f"{e.name} (posterior SD {e.posterior_sd:.3f} vs prior {e.prior_sd:.3f}"
+        + (", at a bound" if e.at_bound else "")
+        + ")"
+        for e in estimates
+        if not e.identified
+    ]
+    for o in origins:
+        for axis, ok, sd, at in zip("xyz", o.identified, o.posterior_sd_m, o.at_bound):
+            if not ok:
+                bad.append(
+                    f"{o.digit} origin {axis} (posterior SD {1000 * sd:.1f} mm vs prior "
+                    f"{1000 * o.prior_sd_m:.1f} mm" + (", at a bound" if at else "") + ")"
+                )
     if bad:
-        text = ", ".join(
-            f"{e.name} (posterior SD {e.posterior_sd:.3f} vs prior {e.prior_sd:.3f}"
-            + (", at a bound" if e.at_bound else "")
-            + ")"
-            for e in bad
-        )
         warnings.warn(
-            f"the recording does not identify {len(bad)} scale factor(s): {text}; they stay "
-            "near the prior. Move those digits through their full range, including fully "
+            f"the recording does not identify {len(bad)} parameter(s): {', '.join(bad)}; they "
+            "stay near the prior. Move those digits through their full range, including fully "
             "straight (joints at their limits)",
             UnidentifiedScaleWarning,
             stacklevel=2,

@@ -202,6 +202,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     fit.add_argument("--digits", nargs="+", metavar="DIGIT", help="digits to fit (default all)")
     fit.add_argument(
+        "--fit-origins",
+        nargs="*",
+        metavar="DIGIT",
+        help="fit the MCP origins too (where the fingers leave the palm): of the long fingers "
+        "when no digit follows, else of these digits; recommended unless the origins were "
+        "measured (see calibration/README.md)",
+    )
+    fit.add_argument(
+        "--origin-sd-mm",
+        type=float,
+        default=5.0,
+        metavar="MM",
+        help="prior SD of each origin component with --fit-origins, mm (default 5)",
+    )
+    fit.add_argument(
         "--max-residual-mm",
         type=float,
         default=3.0,
@@ -524,8 +539,18 @@ def _hand(args: argparse.Namespace) -> int:
         return 0
 
     from coupled_ik.calibration.hand import fit_hand_from_recording
+    from coupled_ik.models.naming import LONG_FINGERS, check_digits
 
     limit = _positive(args.max_residual_mm, "--max-residual-mm") * 1e-3
+    origin_sd = None
+    if args.fit_origins is not None:
+        origin_sd = _positive(args.origin_sd_mm, "--origin-sd-mm") * 1e-3
+        check_digits(args.fit_origins, "digit in --fit-origins")
+        left_out = [d for d in args.fit_origins if args.digits and d not in args.digits]
+        if left_out:
+            raise CoupledIKError(
+                f"--fit-origins {' '.join(left_out)}: not among --digits {' '.join(args.digits)}"
+            )
     if args.max_frames < 10:
         raise CoupledIKError("--max-frames must be >= 10")
     glove = common.load_glove(args, base.side)
@@ -543,6 +568,8 @@ def _hand(args: argparse.Namespace) -> int:
             prior_sd=_positive(args.prior_sd, "--prior-sd"),
             bounds=tuple(args.bounds),
             max_frames=args.max_frames,
+            origin_sd_m=origin_sd,
+            origin_digits=args.fit_origins or LONG_FINGERS,
             progress=True,
         )
     print(f"hand size fitted to {args.from_recording} (prior: {origin}, {base.side} hand):")

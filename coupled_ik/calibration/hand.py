@@ -14,10 +14,27 @@ by factors ``s`` (one per digit, or one per segment) and solve, jointly over the
 
 (``rho``: soft-L1 on each residual when ``robust``, so a few bad frames do not move the fit).
 The digits are independent given the alignment, so each is a small problem with one 4x4 block
-per frame coupled only through the factors: a bounded Levenberg-Marquardt with analytic
-Jacobians solves it through the Schur complement on the factors (O(N) per step), from the
-closed-form postures of the base profile. Frames are subsampled evenly in
-time (``max_frames``), which keeps a fit to a couple of seconds.
+per frame coupled only through the factors. It is solved by variable projection: an outer
+bounded least squares (scipy's trust-region reflective) over the factors alone, whose
+residuals re-solve every frame's posture at the trial factors (a batched, bounded
+Levenberg-Marquardt per frame, warm-started, with the closed form as a second start), and
+whose Jacobian is the analytic one projected off the postures' (Gauss-Newton; tested against
+finite differences). The postures start from the closed form of the base profile. Frames are
+subsampled evenly in time (``max_frames``), which keeps a fit to a couple of seconds.
+
+With ``origin_sd_m`` the long fingers' MCP origins (where the fingers leave the palm) are
+fitted as well: per digit an offset ``o`` added to the origin, three more outer parameters,
+with a Gaussian prior ``|o / origin_sd|^2``. Across the finger (x) and through the palm (y)
+free motion determines it to about a millimetre; along the finger (z) it trades with the
+finger's length (a straight finger's tip sits at their sum), so about half the prior's SD is
+left there and the fit says so. Measured in ``benchmarks/hand_origins.py`` (8 simulated
+hands): with the base profile's origins 3 mm off per axis, the long fingers' joint RMSE is
+2.6-3.7 deg with the origins fitted, 5.3-8.7 with the factors alone and 2.0-3.4 with the
+true model; with the origins right, fitting them costs 0.3-0.8 deg (the fit trades a little
+origin for length). So fit them unless they were measured (HMCT). The thumb's CMC origin is
+not determined by free motion and is kept unless asked for (``origin_digits``). An offset
+the digits share is more likely an alignment error, which the report shows as the mean
+offset.
 
 Identifiability: a planar three-link finger reaches a fingertip pose (position and flexion
 angle) with *any* plausible segment lengths, so frames whose joints are all inside their
@@ -34,9 +51,9 @@ local: a factor held up from one side only (a finger too short to reach a bent p
 without hitting a limit, while longer fingers all reach it) sits on that boundary and is
 reported with the boundary's small SD, although the other side is not constrained.
 
-The MCP origins (the palm) are kept from the base profile: size them with the hand breadth or
-HMCT. The alignment must be known (``coupled-ik calibrate alignment``); an alignment error
-is partly absorbed by the factors.
+Without ``origin_sd_m`` the MCP origins (the palm) are kept from the base profile (sized with
+the hand breadth or HMCT). The alignment must be known (``coupled-ik calibrate alignment``);
+an alignment error is partly absorbed by the factors (and by fitted origins).
 """
 
 from __future__ import annotations
@@ -805,9 +822,9 @@ def fit_hand_scales(
             this SD (m) per palm axis around the base profile's, bounded at
             :data:`ORIGIN_BOUND_SDS` SDs; None keeps every origin (the default).
         origin_digits: the digits whose origins are fitted (with ``origin_sd_m``); default
-            the long fingers: the thumb's CMC origin is not identified by free motion (its
-            x stays at the prior) and fitting it did not make the thumb's joint angles
-            better (benchmarks/results/hand_origins.md).
+            the long fingers: free motion leaves the thumb's CMC origin partly undetermined,
+            and fitting it changed the thumb's joint RMSE by -0.3 deg (origins 3 mm off) to
+            +0.5 deg (origins right) in benchmarks/results/hand_origins.md.
         progress: show a progress bar over the digits.
 
     Returns:

@@ -30,8 +30,11 @@ finger's length (a straight finger's tip sits at their sum), so about half the p
 left there and the fit says so. Measured in ``benchmarks/hand_origins.py`` (8 simulated
 hands): with the base profile's origins 3 mm off per axis, the long fingers' joint RMSE is
 2.6-3.7 deg with the origins fitted, 5.3-8.7 with the factors alone and 2.0-3.4 with the
-true model; with the origins right, fitting them costs 0.3-0.8 deg (the fit trades a little
-origin for length). So fit them unless they were measured (HMCT). The thumb's CMC origin is
+true model; with the origins right, fitting them costs 0.3-0.8 deg. That cost comes with
+the glove's sensor noise: on the default hand, noise-free glove angles give fitted offsets
+below 0.7 mm, 0.3 deg of noise moves them by about 1 mm dorsally and 1.5 mm proximally (most
+likely the noise's nonlinear mean through the glove's linkage, whose base is on the back of
+the hand). So fit them unless they were measured (HMCT). The thumb's CMC origin is
 not determined by free motion and is kept unless asked for (``origin_digits``). An offset
 the digits share is more likely an alignment error, which the report shows as the mean
 offset.

@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import json
 import math
 import sys
 import time
@@ -46,7 +45,7 @@ import numpy as np
 if __package__ in (None, ""):  # run as a script: make the repository importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.meta import machine_info, machine_line  # noqa: E402
+from benchmarks.meta import machine_text, write_report  # noqa: E402
 from coupled_ik import synth  # noqa: E402
 from coupled_ik.calibration.alignment import estimate_alignment, pairs_from_frames  # noqa: E402
 from coupled_ik.calibration.sensors import (  # noqa: E402
@@ -455,10 +454,6 @@ SIZES = {
 }
 
 
-def _machine() -> str:
-    return machine_line(machine_info(with_kdl=False)).removeprefix("Machine: ")
-
-
 def _table(rows: list[dict], columns: list[str]) -> str:
     def fmt(v):
         if isinstance(v, float):
@@ -496,7 +491,7 @@ def run(argv: list[str] | None = None) -> dict:
     size = SIZES["quick" if args.quick else "full"]
     hand = HandModel.default("right")
     glove = GloveModel.default()
-    machine = _machine()  # before the run: the code that runs is the code described
+    machine = machine_text()  # before the run: the code that runs is the code described
     t0 = time.perf_counter()
     drift_runs, e2e_runs = [], []
     for seed in size["seeds"]:
@@ -536,11 +531,7 @@ def run(argv: list[str] | None = None) -> dict:
         "drift": {"mean": _mean_rows(drift_runs), "per_seed": drift_runs},
         "e2e": e2e_runs,
     }
-    name = "drift_quick" if args.quick else "drift"
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / f"{name}.json").write_text(json.dumps(data, indent=2) + "\n")
-    (args.out / f"{name}.md").write_text(_markdown(data))
-    print(_markdown(data))
+    write_report(args.out, "drift_quick" if args.quick else "drift", data, _markdown(data))
     return data
 
 

@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime as _dt
-import json
 import math
 import sys
 import time
@@ -40,7 +39,7 @@ import numpy as np
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.meta import machine_info, machine_line  # noqa: E402
+from benchmarks.meta import machine_text, write_report  # noqa: E402
 from coupled_ik import synth  # noqa: E402
 from coupled_ik.calibration import defaults, protocols  # noqa: E402
 from coupled_ik.calibration.hand import fit_hand_from_recording  # noqa: E402
@@ -189,7 +188,7 @@ def run(argv: list[str] | None = None) -> dict:
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
     size = SIZES["quick" if args.quick else "full"]
-    machine = machine_line(machine_info(with_kdl=False)).removeprefix("Machine: ")
+    machine = machine_text()
     jobs = [(sd, seed) for sd in size["origin_sd_mm"] for seed in size["seeds"]]
     from tqdm import tqdm
 
@@ -206,11 +205,9 @@ def run(argv: list[str] | None = None) -> dict:
         "settings": {**size, "origin_prior_sd_mm": 1000 * ORIGIN_PRIOR_SD_M},
         "experiments": experiments,
     }
-    name = "hand_origins_quick" if args.quick else "hand_origins"
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / f"{name}.json").write_text(json.dumps(data, indent=2) + "\n")
-    (args.out / f"{name}.md").write_text(_markdown(data))
-    print(_markdown(data))
+    write_report(
+        args.out, "hand_origins_quick" if args.quick else "hand_origins", data, _markdown(data)
+    )
     return data
 
 

@@ -101,3 +101,22 @@ def machine_line(m: dict) -> str:
 def versions_line(m: dict) -> str:
     """The report's versions sentence from :func:`machine_info`, with a final period."""
     return "Versions: " + ", ".join(f"{k} {v}" for k, v in m["versions"].items() if v) + "."
+
+
+def machine_text(with_kdl: bool = False) -> str:
+    """:func:`machine_line` without its ``Machine:`` label (for a report's own sentence)."""
+    return machine_line(machine_info(with_kdl=with_kdl)).removeprefix("Machine: ")
+
+
+def write_report(out_dir: Path, name: str, data: dict, markdown: str) -> None:
+    """``<out_dir>/<name>.json`` (``data``) and ``<name>.md`` (``markdown``), each written
+    atomically, and the Markdown on stdout."""
+    import json
+
+    from coupled_ik.recordings import atomic_open
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for suffix, text in ((".json", json.dumps(data, indent=2) + "\n"), (".md", markdown)):
+        with atomic_open(out_dir / f"{name}{suffix}") as f:
+            f.write(text)
+    print(markdown)

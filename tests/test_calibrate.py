@@ -541,8 +541,9 @@ def test_calibrate_hand_fits_the_origins_it_is_asked_to(tmp_path, capsys):
     assert (
         main(["calibrate", "hand", "--from-recording", rec, "--fit-origins", "-o", str(out)]) == 0
     )
-    text = capsys.readouterr().out
-    assert "offset x, y, z [mm]" in text and "prior SD 5.0 mm" in text
+    captured = capsys.readouterr()
+    assert "offset x, y, z [mm]" in captured.out and "prior SD 5.0 mm" in captured.out
+    assert "origin z" in captured.err and "trades with the finger's length" in captured.err
     fitted = HandProfile.load(out / "hand.yaml")
     assert fitted.digits["thumb"].origin == base.digits["thumb"].origin
     for d in DIGITS[1:]:  # moved, and by less than the bound (3 SD)

@@ -1026,10 +1026,22 @@ def fit_hand_scales(
                     f"{1000 * o.prior_sd_m:.1f} mm" + (", at a bound" if at else "") + ")"
                 )
     if bad:
+        advice = []
+        if any(not e.identified for e in estimates) or any(
+            not ok for o in origins for ok in o.identified[:2]
+        ):
+            advice.append(
+                "Move those digits through their full range, including fully straight (joints "
+                "at their limits)"
+            )
+        if any(not o.identified[2] for o in origins):
+            advice.append(
+                "Along the finger (z) an origin trades with the finger's length, so free "
+                "motion determines it only partly: measure it (HMCT) to do better"
+            )
         warnings.warn(
             f"the recording does not identify {len(bad)} parameter(s): {', '.join(bad)}; they "
-            "stay near the prior. Move those digits through their full range, including fully "
-            "straight (joints at their limits)",
+            f"stay near the prior. {'. '.join(advice)}",
             UnidentifiedScaleWarning,
             stacklevel=2,
         )

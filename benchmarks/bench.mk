@@ -5,7 +5,7 @@
 #                      the system Python (with Debian's numpy 1: its binding crashes under
 #                      numpy 2, so it runs in its own process); pink and matplotlib from PyPI
 #                      into .venv (the project's `bench` extra)
-#   make bench         every benchmark at full size (about 23 min on 2 cores); results under
+#   make bench         every benchmark at full size (25-40 min on 2 cores); results under
 #                      benchmarks/results/
 #   make bench-quick   the same, small (a smoke run, minutes)
 #

@@ -543,6 +543,7 @@ def test_calibrate_hand_fits_the_origins_it_is_asked_to(tmp_path, capsys):
     )
     captured = capsys.readouterr()
     assert "offset x, y, z [mm]" in captured.out and "prior SD 5.0 mm" in captured.out
+    assert "--fit-origins fits them" not in captured.out
     assert "origin z" in captured.err and "trades with the finger's length" in captured.err
     fitted = HandProfile.load(out / "hand.yaml")
     assert fitted.digits["thumb"].origin == base.digits["thumb"].origin
@@ -622,6 +623,7 @@ def test_committed_examples_calibrate_and_recover_their_truths(tmp_path, capsys)
     )
     text = capsys.readouterr().out
     assert "post. SD" in text and "tip RMS [mm]" in text
+    assert "--fit-origins fits them too" in text  # the origins are the published model's
     fitted_hand = HandProfile.load(out / "hand.yaml")
     header = (out / "hand.yaml").read_text().splitlines()[0]
     assert header.startswith("# coupled_ik hand profile")

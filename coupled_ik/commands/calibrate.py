@@ -589,6 +589,11 @@ def _hand(args: argparse.Namespace) -> int:
     _prepare(path)
     result.to_yaml(path)
     print(f"wrote {path}")
+    if args.fit_origins is None and args.hmct is None:
+        print(
+            "  the MCP origins are the base profile's, not measured: --fit-origins fits them "
+            "too (benchmarks/results/hand_origins.md)"
+        )
     return 0
 
 

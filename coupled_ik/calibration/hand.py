@@ -514,9 +514,10 @@ class _DigitProblem:
     def prior_residuals(self, x: np.ndarray) -> np.ndarray:
         return np.concatenate([(x[: self.n_s] - 1.0) / self.prior_sd, x[self.n_s :]])
 
-    def prior_precision(self) -> np.ndarray:
-        """The prior's inverse covariance of the parameters (diagonal, as a matrix)."""
-        return np.diag([self.prior_sd**-2.0] * self.n_s + [1.0] * self.n_o)
+    def prior_jacobian(self) -> np.ndarray:
+        """d :meth:`prior_residuals` / d x (diagonal, as a matrix); its square is the prior's
+        inverse covariance."""
+        return np.diag([1.0 / self.prior_sd] * self.n_s + [1.0] * self.n_o)
 
     def closed_form(self, x: np.ndarray) -> np.ndarray:
         """Closed-form postures (N, 4) at parameters x (:class:`AnalyticFingerSolver`, its
@@ -737,8 +738,7 @@ class _Projected:
         damp = 1e-9 * np.einsum("nii->ni", H).max(axis=1, keepdims=True) + 1e-12  # rank safety
         H += np.where(free, damp, 1.0)[:, :, None] * np.eye(4)
         Jx = Jx - Jq @ np.linalg.solve(H, np.einsum("nri,nrj->nij", Jq, Jx))
-        prior = np.diag([1.0 / prob.prior_sd] * prob.n_s + [1.0] * prob.n_o)
-        return np.vstack([Jx.reshape(-1, Jx.shape[2]), prior])
+        return np.vstack([Jx.reshape(-1, Jx.shape[2]), prob.prior_jacobian()])
 
 
 def _fit_factors(
@@ -776,7 +776,7 @@ def _factor_covariance(prob: _DigitProblem, x: np.ndarray, q: np.ndarray, robust
     Jq = Jq * free[:, None, :]
     Hqq = np.einsum("nri,nr,nrj->nij", Jq, w, Jq) + np.where(free, 0.0, 1.0)[:, :, None] * np.eye(4)
     Hqs = np.einsum("nri,nr,nrj->nij", Jq, w, Js)
-    Hss = np.einsum("nri,nr,nrj->ij", Js, w, Js) + prob.prior_precision()
+    Hss = np.einsum("nri,nr,nrj->ij", Js, w, Js) + prob.prior_jacobian() ** 2
     X = np.linalg.solve(Hqq + 1e-9 * np.eye(4), Hqs)
     S = Hss - np.einsum("nij,nik->jk", Hqs, X)
     S = 0.5 * (S + S.T)

@@ -201,6 +201,8 @@ def test_fitted_origins_find_the_palm_and_reach_the_tips(side):
     assert fitted.profile.digits["thumb"].origin == base.digits["thumb"].origin
     report = fitted.report()
     assert "offset x, y, z [mm]" in report and "mean offset over the digits" in report
+    # the hand's own palm axes: x towards the thumb on a right hand, away from it on a left
+    assert ("x ulnar" if side == "left" else "x radial") in report
     assert set(fitted.to_dict()["origin_offsets_m"]) == set(DIGITS[1:])
 
 

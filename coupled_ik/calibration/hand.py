@@ -365,8 +365,8 @@ class HandFitResult:
         if self.origins:
             lines.append(
                 f"{'origin':<8} {'offset x, y, z [mm]':>22} {'post. SD x, y, z [mm]':>22}  "
-                f"(prior SD {1000 * self.origins[0].prior_sd_m:.1f} mm, palm frame: x radial, "
-                "y dorsal, z distal)"
+                f"(prior SD {1000 * self.origins[0].prior_sd_m:.1f} mm, palm frame: x "
+                f"{'ulnar' if self.profile.side == 'left' else 'radial'}, y dorsal, z distal)"
             )
             for o in self.origins:
                 off = ", ".join(f"{1000 * v:+.1f}" for v in o.offset_m)

@@ -552,6 +552,10 @@ def test_calibrate_hand_fits_the_origins_it_is_asked_to(tmp_path, capsys):
     for d in DIGITS[1:]:  # moved, and by less than the bound (3 SD)
         moved = np.subtract(fitted.digits[d].origin, base.digits[d].origin)
         assert 0 < np.abs(moved).max() < 0.015, d
+    # the factors are identified: --require-identified passes although some origin z is not
+    strict = ["calibrate", "hand", "--from-recording", rec, "--fit-origins", "--require-identified"]
+    assert main([*strict, "-o", str(tmp_path / "strict")]) == 0
+    assert "origin z" in capsys.readouterr().err
     out = tmp_path / "index"
     args = ["calibrate", "hand", "--from-recording", rec, "--fit-origins", "index"]
     assert main([*args, "--origin-sd-mm", "2", "-o", str(out)]) == 0

@@ -226,7 +226,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     fit.add_argument(
         "--require-identified",
         action="store_true",
-        help="a factor the data do not identify makes the fit unusable (default: a warning)",
+        help="a scale factor the data do not identify makes the fit unusable (default: a "
+        "warning; fitted origins are reported, not checked)",
     )
     common.add_model_arguments(h)
     _output_arguments(h, "hand")
@@ -581,10 +582,12 @@ def _hand(args: argparse.Namespace) -> int:
             f"--max-residual-mm {args.max_residual_mm:g} (wrong alignment or sensor "
             "calibration?)"
         )
-    if args.require_identified and result.unidentified:
+    # the factors only: a fitted origin's z is only ever partly identified (it trades with
+    # the finger's length), and the report shows what the origins got
+    unidentified = [e.name for e in result.estimates if not e.identified]
+    if args.require_identified and unidentified:
         raise _unusable(
-            f"the recording does not identify {', '.join(result.unidentified)} "
-            "(--require-identified)"
+            f"the recording does not identify {', '.join(unidentified)} (--require-identified)"
         )
     _prepare(path)
     result.to_yaml(path)

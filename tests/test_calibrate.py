@@ -206,6 +206,26 @@ def test_fitted_origins_find_the_palm_and_reach_the_tips(side):
     assert set(fitted.to_dict()["origin_offsets_m"]) == set(DIGITS[1:])
 
 
+def test_an_alignment_error_shows_as_the_offset_the_origins_share(glove):
+    """The glove 3 mm more dorsal than the alignment says: the fingertips it measures are 3 mm
+    palmar of the true ones, and every long finger's fitted origin moves palmar by that much
+    (across the fingers, x, nothing moves)."""
+    hand = HandModel.default()
+    motion = protocols.sizing_motion(hand, duration=8.0, rate=50.0, seed=7)
+    T_true = default_alignment()
+    T_true[:3, 3] += [0.0, 0.003, 0.0]
+    rec = as_recording(synth.simulate_recording(hand, glove, T_true, motion))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnidentifiedScaleWarning)
+        result = fit_hand_from_recording(rec, glove, None, None, origin_sd_m=0.005)
+    offsets = np.array(list(result.origin_offsets_m.values()))
+    np.testing.assert_allclose(offsets[:, 1], -0.003, atol=0.0005)
+    assert np.abs(offsets[:, 0]).max() < 0.0005
+    line = next(x for x in result.report().splitlines() if x.startswith("mean offset"))
+    shared = ", ".join(f"{1000 * v:+.1f}" for v in offsets.mean(axis=0))
+    assert f"digits: {shared} mm" in line and "glove alignment" in line, line
+
+
 def test_the_thumb_origin_is_not_identified_by_free_motion(glove):
     hand = HandModel.from_profile(hand_with_moved_origins("right"))
     motion = protocols.sizing_motion(hand, duration=8.0, rate=50.0, seed=7)

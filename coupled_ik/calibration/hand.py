@@ -377,8 +377,9 @@ class HandFitResult:
                 lines.append(
                     "mean offset over the digits: "
                     + ", ".join(f"{1000 * v:+.1f}" for v in mean)
-                    + " mm (an offset the digits share is more likely the glove alignment's "
-                    "translation error: coupled-ik calibrate alignment)"
+                    + " mm (an offset the digits share is more likely an error of the "
+                    "glove alignment, the glove sitting that much the other way: coupled-ik "
+                    "calibrate alignment)"
                 )
         if self.mode == "segment":
             lines.append(f"largest correlation within a digit: {self.max_abs_correlation():.2f}")

@@ -32,10 +32,14 @@ hands): with the base profile's origins 3 mm off per axis, the long fingers' joi
 2.6-3.7 deg with the origins fitted, 5.3-8.7 with the factors alone and 2.0-3.4 with the
 true model; with the origins right, fitting them costs 0.3-0.8 deg. That cost comes with
 the glove's sensor noise: on the default hand, noise-free glove angles give fitted offsets
-below 0.7 mm, 0.3 deg of noise moves them by about 1 mm dorsally and 1.5 mm proximally. Why
-is not established (the noise's nonlinear mean through the glove's linkage is three orders
-of magnitude too small; a bias from fitting one posture per frame along with the origin is
-a candidate). So fit them unless they were measured (HMCT). The thumb's CMC origin is
+below 0.7 mm, 0.3 deg of noise moves them by about 1 mm dorsally and 1.5 mm proximally (the
+lengths 1-2 % longer). The measured fingertips are not biased (0.03 mm); the shift stays
+without the flat holds and without the orientation residuals, and grows with the frames
+used (``max_frames`` 400: 3 mm proximally, lengths up to 5 % longer), while the factors
+alone do not move with either. That is the signature of the per-frame postures being fitted
+along with the origin: a fingertip that noise puts inside the reachable set is reached
+exactly, one just outside is not, so the noise pushes the set's boundary outwards. So fit
+the origins unless they were measured (HMCT), and keep ``max_frames`` at its default. The thumb's CMC origin is
 not determined by free motion and is kept unless asked for (``origin_digits``). An offset
 the digits share is more likely an alignment error, which the report shows as the mean
 offset.

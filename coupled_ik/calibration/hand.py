@@ -38,8 +38,12 @@ without the flat holds and without the orientation residuals, and grows with the
 used (``max_frames`` 400: 3 mm proximally, lengths up to 5 % longer), while the factors
 alone do not move with either. That is the signature of the per-frame postures being fitted
 along with the origin: a fingertip that noise puts inside the reachable set is reached
-exactly, one just outside is not, so the noise pushes the set's boundary outwards. So fit
-the origins unless they were measured (HMCT), and keep ``max_frames`` at its default. The thumb's CMC origin is
+exactly, one just outside is not, so the noise pushes the set's boundary outwards. (Holding
+every joint within 1 deg of a limit at the limit removes most of the shift, the origins
+come within 1.2 mm of the truth instead of 2.1, but the joint angles do not get better:
+3.19 against 3.10 deg with the origins right, 3.60 against 3.63 with them 3 mm off; not
+done.) So fit the origins unless they were measured (HMCT), and keep ``max_frames`` at its
+default. The thumb's CMC origin is
 not determined by free motion and is kept unless asked for (``origin_digits``). An offset
 the digits share is more likely an alignment error, which the report shows as the mean
 offset.

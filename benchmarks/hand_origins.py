@@ -42,6 +42,9 @@ if __package__ in (None, ""):
 from benchmarks.meta import machine_text, write_report  # noqa: E402
 from coupled_ik import synth  # noqa: E402
 from coupled_ik.calibration import defaults, protocols  # noqa: E402
+from coupled_ik.calibration.hand import (  # noqa: E402
+    DEFAULT_ORIGIN_SD_M as ORIGIN_PRIOR_SD_M,
+)
 from coupled_ik.calibration.hand import fit_hand_from_recording  # noqa: E402
 from coupled_ik.ik import CoupledSolver  # noqa: E402
 from coupled_ik.models.glove import GloveModel, default_alignment  # noqa: E402
@@ -50,8 +53,6 @@ from coupled_ik.models.naming import DIGITS  # noqa: E402
 from coupled_ik.recordings import Recording  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
-ORIGIN_PRIOR_SD_M = 0.005
-"""The prior SD of the fitted origins (``--origin-sd-mm`` 5, the command's default)."""
 SIZES = {
     "full": {"seeds": list(range(1, 9)), "origin_sd_mm": [0.0, 3.0], "test_s": 4.0},
     "quick": {"seeds": [1], "origin_sd_mm": [3.0], "test_s": 1.5},

@@ -18,7 +18,7 @@ def test_quick_run_writes_the_table_and_the_origins_help(tmp_path):
     rmse = {r["method"]: r["rmse_deg"] for r in experiment["rows"]}
     assert list(rmse) == list(hand_origins.METHODS)
     # origins 3 mm off: fitting them beats the scale factors alone on the long fingers, and
-    # nothing beats the true model by much (the solver's own error is the floor)
+    # nothing beats the true model (the solver's own error is the floor)
     for d in ("index", "middle", "little"):
         assert rmse["scales+origins"][d] < rmse["scales"][d], d
     assert rmse["true"]["all"] < rmse["scales+origins"]["all"] < rmse["scales"]["all"]

@@ -601,6 +601,8 @@ class _DigitProblem:
 _HUBER_SCALE = 3.0  # residual (sigmas) where the soft-L1 loss stops being quadratic
 ORIGIN_BOUND_SDS = 3.0
 """Bound of each component of a fitted origin offset, in prior SDs."""
+DEFAULT_ORIGIN_SD_M = 0.005
+"""The prior SD of a fitted origin component that ``coupled-ik calibrate hand`` uses (m)."""
 
 
 def _robust(r: np.ndarray, robust: bool) -> tuple[np.ndarray, float]:

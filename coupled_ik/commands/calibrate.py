@@ -212,7 +212,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     fit.add_argument(
         "--origin-sd-mm",
         type=float,
-        default=5.0,
+        default=None,
         metavar="MM",
         help="prior SD of each origin component with --fit-origins, mm (default 5)",
     )
@@ -539,15 +539,17 @@ def _hand(args: argparse.Namespace) -> int:
         print(f"wrote {path}")
         return 0
 
-    from coupled_ik.calibration.hand import fit_hand_from_recording
-    from coupled_ik.models.naming import LONG_FINGERS, check_digits
+    from coupled_ik.calibration.hand import DEFAULT_ORIGIN_SD_M, fit_hand_from_recording
+    from coupled_ik.models.naming import DIGITS, LONG_FINGERS, check_digits
 
     limit = _positive(args.max_residual_mm, "--max-residual-mm") * 1e-3
     origin_sd = None
     if args.fit_origins is not None:
-        origin_sd = _positive(args.origin_sd_mm, "--origin-sd-mm") * 1e-3
+        origin_sd = DEFAULT_ORIGIN_SD_M
+        if args.origin_sd_mm is not None:
+            origin_sd = _positive(args.origin_sd_mm, "--origin-sd-mm") * 1e-3
         check_digits(args.fit_origins, "digit in --fit-origins")
-        left_out = [d for d in args.fit_origins if args.digits and d not in args.digits]
+        left_out = [d for d in args.fit_origins if d not in (args.digits or DIGITS)]
         if left_out:
             raise CoupledIKError(
                 f"--fit-origins {' '.join(left_out)}: not among --digits {' '.join(args.digits)}"
@@ -594,8 +596,8 @@ def _hand(args: argparse.Namespace) -> int:
     print(f"wrote {path}")
     if args.fit_origins is None and args.hmct is None:
         print(
-            "  the MCP origins are the base profile's, not measured: --fit-origins fits them "
-            "too (benchmarks/results/hand_origins.md)"
+            "  the MCP origins are the base profile's: unless they were measured, "
+            "--fit-origins fits them too (benchmarks/results/hand_origins.md)"
         )
     return 0
 

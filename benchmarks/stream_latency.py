@@ -34,7 +34,6 @@ import argparse
 import datetime as _dt
 import json
 import math
-import resource
 import shutil
 import socket
 import subprocess
@@ -168,27 +167,6 @@ class Client(threading.Thread):
         self.sock.close()
 
 
-_STARTUP_CPU: list[float] = []
-
-
-def startup_cpu_s() -> float:
-    """CPU seconds of ``coupled-ik stream`` that does no work (imports, models, solver): a
-    run whose port does not exist (it stops at opening it), measured once (median of 3)."""
-    if not _STARTUP_CPU:
-        runs = []
-        for _ in range(3):
-            before = resource.getrusage(resource.RUSAGE_CHILDREN)
-            subprocess.run(
-                [sys.executable, "-m", "coupled_ik.cli", "stream", "--port", "/nonexistent/tty",
-                 "--sensors", str(SENSORS), "--no-udp"],
-                capture_output=True, cwd=ROOT, timeout=120,
-            )  # fmt: skip
-            after = resource.getrusage(resource.RUSAGE_CHILDREN)
-            runs.append(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
-        _STARTUP_CPU.append(float(np.median(runs)))
-    return _STARTUP_CPU[0]
-
-
 def free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
@@ -218,10 +196,8 @@ def run_rate(emulator: Path, rate: int, duration: float, work: Path, mode: str) 
         "--udp", f"127.0.0.1:{client.port}", "--duration", str(duration),
         "--summary-json", str(summary_path), "--status-interval", "0",
     ] + MODES[mode]  # fmt: skip
-    cpu_before = resource.getrusage(resource.RUSAGE_CHILDREN)
     try:
         r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=duration + 120)
-        cpu_after = resource.getrusage(resource.RUSAGE_CHILDREN)  # the stream process only
     finally:
         time.sleep(0.2)
         client.done.set()
@@ -238,9 +214,8 @@ def run_rate(emulator: Path, rate: int, duration: float, work: Path, mode: str) 
     client_lost = (seqs[-1] - seqs[0] + 1 - len(seqs)) if seqs else 0
     lat = s["latency"]
     cl = np.asarray(client.latency)
-    # CPU seconds of the whole command (start-up included), less the start-up measured alone
-    cpu = (cpu_after.ru_utime + cpu_after.ru_stime) - (cpu_before.ru_utime + cpu_before.ru_stime)
-    cpu_run = max(cpu - startup_cpu_s(), 0.0)
+    # the command's own CPU seconds (all its threads) over its streaming loop: no start-up
+    cpu_run = s["cpu_s"]
     handled = s["solved"] + s["invalid"]
     # the first samples come before the vendor's first datagram: invalid, not a loss
     no_loss = s["device"]["dropped"] == 0 and s["skipped"] == 0 and client_lost == 0
@@ -376,8 +351,9 @@ def write_results(out: Path, meta: dict, rows: list[dict]) -> None:
         "them the driver still loses nothing in `default` and `newest` (the latency stays "
         "bounded, some samples are not solved); in `every` the backlog grows. These rates "
         "depend on how much CPU the other work on the machine leaves (see the load "
-        "average). Less so the CPU time per sample (the command's CPU seconds, start-up "
-        f"excluded, per sample handled): {fmt(h['cpu_per_sample_ms'])} ms in `every` mode at "
+        "average). Less so the CPU time per sample (the command's CPU seconds over its "
+        "streaming loop, all threads, per sample handled): "
+        f"{fmt(h['cpu_per_sample_ms'])} ms in `every` mode at "
         f"{fmt(h['cpu_per_sample_at_hz'])} Hz, i.e. about "
         f"{fmt(h['capacity_one_core_hz'])} Hz on a core of its own (an estimate).",
         "",

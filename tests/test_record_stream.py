@@ -8,6 +8,7 @@ generous time limits, so a loaded machine makes the tests slower, not flaky.
 from __future__ import annotations
 
 import json
+import os
 import select
 import signal
 import socket
@@ -352,6 +353,8 @@ def test_stream_publishes_the_expected_hand_joints(emulator_exe, tmp_path, postu
     assert summary["solved"] > 150 and summary["device"]["dropped"] == 0
     assert summary["published"] == len(datagrams) == summary["solved"] + summary["invalid"]
     assert summary["digits"] == ["thumb", "index", "middle", "ring", "little"]
+    # the loop's own CPU time: it solved every sample, and no thread runs on more than a core
+    assert 0 < summary["cpu_s"] <= (os.cpu_count() or 1) * summary["duration_s"]
     msgs = [decode_hand_datagram(data) for _, data in datagrams]
     assert [m.sequence for m in msgs] == list(range(len(msgs)))  # none lost on loopback
     valid = [m for m in msgs if m.valid]

@@ -74,7 +74,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--summary-json",
         type=Path,
         metavar="FILE",
-        help="write the final counts, rates and latencies as JSON (for scripts)",
+        help="write the final counts, rates, latencies and CPU seconds as JSON (for scripts)",
     )
     live.add_source_arguments(p)
     common.add_model_arguments(p)
@@ -377,6 +377,7 @@ def run(args: argparse.Namespace) -> int:
             target = "" if udp is None else f" -> udp {udp[0]}:{udp[1]}"
             status.message(f"streaming {args.port}{target} (Ctrl-C to stop)")
             received = live.RateMeter()
+            cpu_start = time.process_time()  # every thread of the process, the reader's too
             t_end = None if args.duration is None else received.start + args.duration
             try:
                 while not stop.requested:
@@ -397,6 +398,7 @@ def run(args: argparse.Namespace) -> int:
                 failure = exc
             finally:
                 elapsed = time.monotonic() - received.start
+                cpu_s = time.process_time() - cpu_start
                 backlog.drop()
                 stats = source.stats
                 source.close()
@@ -417,6 +419,7 @@ def run(args: argparse.Namespace) -> int:
         "port": args.port,
         "solver": pipeline.solver.name,
         "duration_s": elapsed,
+        "cpu_s": cpu_s,
         "received": received.count,
         "solved": ls.solved,
         "skipped": backlog.skipped,

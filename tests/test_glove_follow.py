@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -247,13 +245,12 @@ def test_numerical_fallback_for_a_non_planar_glove(tmp_path, glove):
     assert result.reached["index"].mean() > 0.8
 
 
-def test_ten_thousand_frames_are_fast(glove):
+def test_ten_thousand_frames_in_one_call(glove):
+    """A batch as long as a recording goes through in one call, every frame reached (its speed
+    is measured by benchmarks/speed.py: `coupled-ik solve` on 100 000 frames)."""
     hand = HandModel.default()
     Q = sample_functional_postures(hand, 500, seed=3)
     base = _targets(hand, default_alignment("right"), Q)
     targets = {d: np.tile(T, (20, 1, 1)) for d, T in base.items()}  # 10 000 frames
-    start = time.perf_counter()
     result = glove.follow(targets)
-    elapsed = time.perf_counter() - start
-    assert result.valid.all()
-    assert elapsed < 10.0, f"{elapsed:.2f} s for 10k frames"
+    assert result.valid.shape == (10_000,) and result.valid.all()

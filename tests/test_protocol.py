@@ -8,7 +8,6 @@ import re
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -221,17 +220,16 @@ def test_rate_command():
             rate_command(bad)
 
 
-def test_decoder_fast_enough_for_1khz():
+def test_decoder_takes_ten_seconds_at_1khz_in_reads_of_ten_frames():
+    """10 s of 1 kHz frames fed ten a read, as at 10 ms reads: every frame out, in order (the
+    rate the whole driver sustains is measured by benchmarks/stream_latency.py)."""
     data = b"".join(encode_frame(i, 1000 * i, [i & 0xFFF] * 10) for i in range(10_000))
     dec = FrameDecoder()
-    t0 = time.perf_counter()
-    n = 0
-    for i in range(0, len(data), 380):  # ten frames a read, as at 1 kHz with 10 ms reads
-        n += len(dec.feed(data[i : i + 380]))
-    elapsed = time.perf_counter() - t0
-    print(f"decoded 10 s of 1 kHz frames in {elapsed * 1e3:.1f} ms")
-    assert n == 10_000
-    assert elapsed < 2.0  # ~40x margin over what a laptop needs
+    frames = []
+    for i in range(0, len(data), 380):
+        frames += dec.feed(data[i : i + 380])
+    assert [f.sequence for f in frames] == list(range(10_000))
+    assert frames[-1].values == (9999 & 0xFFF,) * 10 and dec.stats.crc_errors == 0
 
 
 # -- C and Python agree: the emulator's bytes, decoded here --------------------------------

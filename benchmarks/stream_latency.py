@@ -48,7 +48,7 @@ import numpy as np
 if __package__ in (None, ""):  # run as a script: make the repository importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.meta import load_average, machine_info, machine_line  # noqa: E402
+from benchmarks.meta import load_average, machine_info, machine_line, write_report  # noqa: E402
 from coupled_ik.drivers.network import decode_hand_datagram, encode_glove_datagram  # noqa: E402
 from coupled_ik.drivers.protocol import DEFAULT_CHANNEL_MAP, channel_joint_name  # noqa: E402
 
@@ -60,8 +60,8 @@ VENDOR_RATE = 100.0  # Hz, the vendor bridge
 MOTION_RATE = 200.0  # Hz at which the motion is synthesized, then interpolated
 
 SIZES = {
-    "full": {"rates": (100, 250, 500, 750, 1000, 1500, 2000), "duration": 8.0},
-    "quick": {"rates": (100, 1000), "duration": 3.0},
+    "full": {"rates": (100, 250, 500, 750, 1000, 1500, 2000), "duration": 8.0, "idle": 300},
+    "quick": {"rates": (100, 1000), "duration": 3.0, "idle": 50},
 }
 MODES = {"default": [], "newest": ["--max-lag", "0"], "every": ["--every-frame"]}
 """Catch-up policies of ``stream``: ``default`` (``--max-lag 0.02``: in order, skip to the
@@ -252,6 +252,45 @@ def run_rate(emulator: Path, rate: int, duration: float, work: Path, mode: str) 
     }
 
 
+IDLE_PAUSES_S = (0.0, 0.001, 0.01)
+"""Pauses between solves in :func:`idle_cost`: back to back, and as between samples at 1 kHz
+and 100 Hz."""
+
+
+def idle_cost(frames: int = 300) -> list[dict]:
+    """The same warm-started CoupledSolver solves on a smooth stream, in this process, with the
+    process idle for each of :data:`IDLE_PAUSES_S` before each solve: what a solve costs when
+    the core has been idle for that long (its caches cold, on a virtual machine the vCPU
+    descheduled). Explains why the latency at low rates is higher than at high ones."""
+    from coupled_ik import CoupledSolver, HandModel
+    from coupled_ik.synth import sample_functional_postures
+
+    hand = HandModel.default()
+    keys = sample_functional_postures(hand, frames // 10 + 2, seed=1)
+    steps = np.linspace(0.0, 1.0, 10, endpoint=False)[:, None]
+    path = np.concatenate([a + steps * (b - a) for a, b in zip(keys[:-1], keys[1:])])[:frames]
+    names = hand.joint_names
+    targets = [hand.fingertip_frames(dict(zip(names, q))) for q in path]
+    rows = []
+    for pause in IDLE_PAUSES_S:
+        solver = CoupledSolver(hand)
+        q, wall, cpu = None, [], []
+        for t in targets:
+            if pause:
+                time.sleep(pause)
+            w0, c0 = time.perf_counter(), time.process_time()
+            q = solver.solve(t, q).q
+            wall.append(time.perf_counter() - w0)
+            cpu.append(time.process_time() - c0)
+        rows.append({
+            "pause_ms": pause * 1e3,
+            "solve_p50_us": float(np.median(wall)) * 1e6,
+            "solve_p99_us": float(np.percentile(wall, 99)) * 1e6,
+            "cpu_mean_us": float(np.mean(cpu)) * 1e6,
+        })  # fmt: skip
+    return rows
+
+
 # -- report ----------------------------------------------------------------------------------
 COLUMNS = [
     ("mode", "mode"),
@@ -362,9 +401,27 @@ def write_results(out: Path, meta: dict, rows: list[dict]) -> None:
     ]
     for r in rows:
         lines.append("| " + " | ".join(fmt(r[key]) for key, _ in COLUMNS) + " |")
+    idle = meta["idle_cost"]
+    base = idle[0]["solve_p50_us"]
+    lines += [
+        "",
+        "Why the latency is higher at low rates: the same warm-started CoupledSolver solves "
+        f"(in one process, a smooth stream of {meta['idle_frames']} frames) with the process "
+        "idle before each one, as between samples at 1 kHz (1 ms) and 100 Hz (10 ms). A core "
+        "that has been idle (its caches cold; on a virtual machine the vCPU descheduled) "
+        "takes longer for the same work:",
+        "",
+        "| idle before each solve [ms] | solve p50 [us] | solve p99 [us] | CPU per solve [us] "
+        "| p50 vs back to back |",
+        "|---|---|---|---|---|",
+    ]
+    for r in idle:
+        lines.append(
+            f"| {r['pause_ms']:g} | {r['solve_p50_us']:.0f} | {r['solve_p99_us']:.0f} | "
+            f"{r['cpu_mean_us']:.0f} | {r['solve_p50_us'] / base:.1f}x |"
+        )
     lines.append("")
-    out.with_suffix(".md").write_text("\n".join(lines))
-    out.with_suffix(".json").write_text(json.dumps({**meta, "rows": rows}, indent=2) + "\n")
+    write_report(out.parent, out.name, {**meta, "rows": rows}, "\n".join(lines))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -377,12 +434,18 @@ def main(argv: list[str] | None = None) -> int:
         help=f"catch-up policies to run ({', '.join(MODES)}; default: all)",
     )  # fmt: skip
     p.add_argument("--out", type=Path, help="results file stem (default: results/stream_latency)")
+    p.add_argument(
+        "--idle-frames", type=int, metavar="N",
+        help="frames per pause of the idle-cost table (default 300, --quick 50)",
+    )  # fmt: skip
     args = p.parse_args(argv)
     size = dict(SIZES["quick" if args.quick else "full"])
     if args.rates:
         size["rates"] = tuple(args.rates)
     if args.duration:
         size["duration"] = args.duration
+    if args.idle_frames:
+        size["idle"] = args.idle_frames
     out = args.out or RESULTS / ("stream_latency_quick" if args.quick else "stream_latency")
     out.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
@@ -411,12 +474,13 @@ def main(argv: list[str] | None = None) -> int:
         "load_after": load_average(),
         "run_time_s": time.monotonic() - t0,
         "duration_s": size["duration"],
+        "idle_frames": size["idle"],
         "vendor_rate_hz": VENDOR_RATE,
         "keeps_up_p99_s": KEEPS_UP_P99_S,
         "headline": headline(rows),
+        "idle_cost": idle_cost(size["idle"]),
     }
     write_results(out, meta, rows)
-    print(f"wrote {out.with_suffix('.md')} and .json")
     return 0
 
 

@@ -22,7 +22,8 @@ pytestmark = [
 
 def test_one_rate_writes_the_tables(tmp_path):
     out = tmp_path / "stream"
-    argv = ["--rates", "200", "--duration", "1.5", "--modes", "default", "--out", str(out)]
+    argv = ["--rates", "200", "--duration", "1.5", "--modes", "default", "--idle-frames", "20"]
+    argv += ["--out", str(out)]
     assert stream_latency.main(argv) == 0
     data = json.loads(out.with_suffix(".json").read_text())
     (row,) = data["rows"]
@@ -34,4 +35,8 @@ def test_one_rate_writes_the_tables(tmp_path):
     assert data["headline"]["tested_rates_hz"] == [200]
     md = out.with_suffix(".md").read_text()
     assert "Highest rate sustained with no loss" in md and "| default | 200 |" in md
-    assert data["command"].endswith("--modes default --out " + str(out))
+    idle = data["idle_cost"]  # the same solves with the process idle 0, 1 and 10 ms before each
+    assert [r["pause_ms"] for r in idle] == [0.0, 1.0, 10.0] and data["idle_frames"] == 20
+    assert all(0 < r["solve_p50_us"] <= r["solve_p99_us"] and r["cpu_mean_us"] > 0 for r in idle)
+    assert "| 10 | " in md and "1.0x |" in md  # back to back is the reference
+    assert data["command"].endswith("--idle-frames 20 --out " + str(out))

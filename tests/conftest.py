@@ -1,12 +1,21 @@
 from __future__ import annotations
 
+import atexit
+import os
 import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from coupled_ik.models.hand import HandModel
+
+# The generated-URDF cache (coupled_ik.models.urdf_cache) of this session, in a directory of
+# its own: the suite starts from an empty cache, as on a fresh machine, and leaves none behind.
+# Set in the environment, so the commands run as subprocesses share it.
+os.environ["COUPLED_IK_CACHE_DIR"] = tempfile.mkdtemp(prefix="coupled_ik_cache.")
+atexit.register(shutil.rmtree, os.environ["COUPLED_IK_CACHE_DIR"], ignore_errors=True)
 
 
 @pytest.fixture(scope="session")

@@ -87,7 +87,7 @@ from coupled_ik.models.naming import DIGITS, GLOVE_BASE_FRAME, GLOVE_JOINT_NAMES
 from coupled_ik.models.profile_io import Reader, dump_yaml, load_yaml
 from coupled_ik.models.transforms import log_SO3, make_T, rot_y
 from coupled_ik.models.transforms import skew as _skew
-from coupled_ik.models.urdf import UrdfBuilder
+from coupled_ik.models.urdf_cache import cached_urdf
 
 log = logging.getLogger(__name__)
 
@@ -393,7 +393,13 @@ def validate_glove_profile(p: GloveProfile) -> None:
 
 
 def glove_urdf(profile: GloveProfile) -> str:
-    """The URDF of a glove profile (built with yourdfpy's data classes)."""
+    """The URDF of a glove profile (built with yourdfpy's data classes).
+
+    Always generated (:meth:`GloveModel.from_profile` goes through the URDF cache,
+    :mod:`coupled_ik.models.urdf_cache`).
+    """
+    from coupled_ik.models.urdf import UrdfBuilder  # imports yourdfpy: only when generating
+
     left = profile.side == "left"
     b = UrdfBuilder(f"augmented_dexmo_{profile.side}", GLOVE_BASE_FRAME)
     for d in DIGITS:
@@ -794,7 +800,8 @@ class GloveModel:
         if not isinstance(profile, GloveProfile):
             source = str(profile)
             profile = GloveProfile.load(profile)
-        return cls(glove_urdf(profile), profile=profile, source=source)
+        urdf = cached_urdf("glove", profile.to_dict(), lambda: glove_urdf(profile))
+        return cls(urdf, profile=profile, source=source)
 
     @classmethod
     def from_urdf(cls, path: str | os.PathLike) -> GloveModel:

@@ -23,7 +23,7 @@ from coupled_ik.models import naming
 from coupled_ik.models.kinematics import KinematicTree
 from coupled_ik.models.naming import DIGITS, HAND_JOINT_KINDS, PALM_FRAME
 from coupled_ik.models.profile_io import Reader, dump_yaml, load_yaml
-from coupled_ik.models.urdf import UrdfBuilder
+from coupled_ik.models.urdf_cache import cached_urdf
 
 SIDES = ("right", "left")
 
@@ -318,7 +318,13 @@ def _from_hmct(data: Mapping, path: str | None) -> HandProfile:
 
 
 def hand_urdf(profile: HandProfile) -> str:
-    """The URDF of a hand profile (built with yourdfpy's data classes)."""
+    """The URDF of a hand profile (built with yourdfpy's data classes).
+
+    Always generated (:meth:`HandModel.from_profile` goes through the URDF cache,
+    :mod:`coupled_ik.models.urdf_cache`).
+    """
+    from coupled_ik.models.urdf import UrdfBuilder  # imports yourdfpy: only when generating
+
     left = profile.side == "left"
     b = UrdfBuilder(f"coupled_ik_{profile.side}_hand", PALM_FRAME)
     for d in DIGITS:
@@ -409,7 +415,8 @@ class HandModel:
         if not isinstance(profile, HandProfile):
             source = str(profile)
             profile = HandProfile.load(profile)
-        return cls(hand_urdf(profile), profile=profile, source=source)
+        urdf = cached_urdf("hand", profile.to_dict(), lambda: hand_urdf(profile))
+        return cls(urdf, profile=profile, source=source)
 
     @classmethod
     def from_urdf(cls, path: str | os.PathLike) -> HandModel:

@@ -28,7 +28,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "record": ("coupled_ik.commands.record", "record a glove to a file (raw and calibrated)"),
     "recover": (
         "coupled_ik.commands.recover",
-        "write the recording an interrupted `record` left in its journal",
+        "write the file an interrupted `record` or `stream -o` left in its journal",
     ),
     "stream": ("coupled_ik.commands.stream", "live solve from a glove, publish over UDP"),
     "regen": ("coupled_ik.commands.regen", "regenerate the committed model files in robots/"),

@@ -1,5 +1,6 @@
-"""The journal of ``coupled-ik record`` (written as samples arrive) and ``coupled-ik recover``:
-a round trip gives the recording ``record`` would have written from the same samples."""
+"""The journals of ``coupled-ik record`` (written as samples arrive) and ``stream -o`` (as
+frames are solved), and ``coupled-ik recover``: a round trip gives the file the command would
+have written from the same samples (frames)."""
 
 from __future__ import annotations
 
@@ -12,10 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from coupled_ik.commands.journal import Journal, journal_path, read_journal
+from coupled_ik.commands.journal import Journal, StreamJournal, journal_path, read_journal
 from coupled_ik.commands.live import Converted
 from coupled_ik.commands.record import RecordingTable, write_recording
+from coupled_ik.commands.stream import SolvedTable, write_frames
 from coupled_ik.errors import RecordingError
+from coupled_ik.models.naming import HAND_JOINT_NAMES
 from coupled_ik.recordings import read_table
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -91,7 +94,9 @@ def test_journal_lines_and_what_cannot_be_read(tmp_path):
         f.write("[1.0, null, null, 1, null, [1.0, 2.0], [3.0]]\n")  # 2 raw values, 1 name
         f.write('{"raw": ["a", "b"], "angles": []}\n[1.5, null, null, 1, null, [1.0, 2.0], []]\n')
         f.write("[2.0, nu")
-    name, entries, bad = read_journal(path)
+    j = read_journal(path)
+    name, entries, bad = j.output, j.entries, j.bad
+    assert j.kind == "record"
     # lines 1-6: the header, names, a sample, names (a channel appeared), two samples
     assert name == "rec.csv" and len(entries) == 4 and bad == [7, 8, 9, 12]
     assert set(entries[2].angles) == {"index_f_joint", "thumb_rotate_joint"}
@@ -110,7 +115,7 @@ def test_recover_errors_name_the_file(tmp_path):
     bad.write_text("time,index_f_joint\n0,1\n")
     with pytest.raises(RecordingError) as info:
         read_journal(bad)
-    assert info.value.line == 1 and "not a coupled-ik record journal" in str(info.value)
+    assert info.value.line == 1 and "not a coupled-ik journal" in str(info.value)
     r = _recover(tmp_path / "missing.csv.journal")
     assert r.returncode == 2 and "missing.csv.journal" in r.stderr and "Traceback" not in r.stderr
     empty = tmp_path / "empty.csv.journal"
@@ -139,12 +144,79 @@ def test_a_journal_that_cannot_write_stops_with_a_warning(tmp_path, caplog):
     assert journal.failed == "No space left on device"
     assert sum("the journal stops here" in r.getMessage() for r in caplog.records) == 1
     journal.close(remove=False)
-    _, entries, bad = read_journal(journal_path(out))
-    assert len(entries) == 4 and bad == []  # what was on disk before the failure
+    j = read_journal(journal_path(out))
+    assert len(j.entries) == 4 and j.bad == []  # what was on disk before the failure
 
 
 def test_a_binary_file_is_not_a_journal(tmp_path):
     path = tmp_path / "x.csv.journal"
     path.write_bytes(b"\xff\xfe\x00garbage\n")
-    with pytest.raises(RecordingError, match="not a coupled-ik record journal"):
+    with pytest.raises(RecordingError, match="not a coupled-ik journal"):
         read_journal(path)
+
+
+def _frames(n: int, digits=("thumb", "index")):
+    """Solved frames as LiveSolver adds them: odd floats, invalid frames (NaN tips), a NaN
+    posture before the first solve, equal times (nudged on writing)."""
+    rng = np.random.default_rng(9)
+    rows = []
+    for i in range(n):
+        t = i / 300 + (0.0 if i != 7 else -1 / 300)  # frame 7 at frame 6's time
+        valid = i % 11 != 4
+        q = [math.nan] * len(HAND_JOINT_NAMES) if i == 0 else rng.normal(size=20).tolist()
+        tip = rng.uniform(0, 1e-3, len(digits)).tolist() if valid else [math.nan] * len(digits)
+        rows.append((t, q, valid, valid and i % 3 > 0, int(rng.integers(0, 9)), tip, 1e-4 * i))
+    return rows
+
+
+def test_recover_writes_what_stream_would_have(tmp_path):
+    digits = ("thumb", "index")
+    out = tmp_path / "solved.parquet"
+    journal = StreamJournal(out)
+    table = SolvedTable(HAND_JOINT_NAMES, digits)
+    journal.start(HAND_JOINT_NAMES, digits)
+    for row in _frames(200, digits):
+        journal.add(*row)
+        table.add(*row)
+    journal.close(remove=False)  # as a crash leaves it
+    expected = tmp_path / "expected.parquet"
+    write_frames(expected, table)
+    with open(journal_path(out), "a") as f:
+        f.write("[0.9,[1.0,")  # cut short by the crash
+    j = read_journal(journal_path(out))
+    assert j.kind == "stream" and j.output == "solved.parquet" and j.digits == digits
+    assert len(j.entries) == 200 and j.bad == [203]  # header and names are lines 1 and 2
+
+    r = _recover(journal_path(out))
+    assert r.returncode == 0, r.stderr
+    got, want = read_table(out), read_table(expected)
+    assert list(got.columns) == list(want.columns)
+    for name in want.columns:
+        np.testing.assert_array_equal(got[name], want[name], err_msg=name)  # NaN included
+    assert np.all(np.diff(got["time"]) > 0)
+    assert "200 frames" in r.stdout and "invalid 18" in r.stdout
+    assert "unreadable lines skipped: 1" in r.stdout
+    # a new stream to the same output refuses to start over the journal
+    with pytest.raises(RecordingError, match="an earlier stream to solved.parquet did not"):
+        StreamJournal(out)
+
+
+def test_stream_journal_lines_that_cannot_be_read(tmp_path):
+    out = tmp_path / "solved.csv"
+    journal = StreamJournal(out)
+    journal.add(*_frames(1)[0])  # before the names: not a frame of known columns
+    journal.start(HAND_JOINT_NAMES, ("index",))
+    for row in _frames(3, ("index",)):
+        journal.add(*row)
+    journal.close(remove=False)
+    with open(journal_path(out), "a") as f:
+        f.write('{"joints": ["a"], "digits": []}\n')  # the columns of a stream do not change
+        f.write("[1.0, [1.0], 1, 1, 3, [], 0.001]\n")  # one angle, 20 joints
+        f.write('{"joints": 3}\n')
+    j = read_journal(journal_path(out))
+    assert len(j.entries) == 3 and j.bad == [2, 7, 8, 9]
+    assert j.entries[1].q == _frames(3, ("index",))[1][1] and j.joint_names == HAND_JOINT_NAMES
+    empty = tmp_path / "empty.csv"
+    StreamJournal(empty).close(remove=False)
+    r = _recover(journal_path(empty))
+    assert r.returncode == 2 and "no solved frame" in r.stderr and not empty.exists()

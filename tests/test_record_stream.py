@@ -401,6 +401,41 @@ def test_stream_ctrl_c_writes_the_solved_frames(tmp_path):
     assert [p.name for p in sorted(tmp_path.iterdir())] == ["solved.csv", "summary.json"]
 
 
+def test_a_killed_stream_leaves_a_journal_that_recover_writes(tmp_path):
+    """SIGKILL: no output under its name; the frames flushed before the kill are in
+    solved.csv.journal, and ``recover`` writes them as ``stream -o`` would have."""
+    out = tmp_path / "solved.csv"
+    journal = tmp_path / "solved.csv.journal"
+    proc = subprocess.Popen(
+        cli("stream", "--port", "sim:grasp", "--sensors", str(SENSORS), "--no-udp",
+            "-o", str(out)),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+    )  # fmt: skip
+    try:
+        ready, _, _ = select.select([proc.stderr], [], [], 60.0)
+        assert ready and "streaming sim:grasp" in proc.stderr.readline()
+        time.sleep(2.5)  # at least two flushes (one a second)
+        proc.kill()
+        proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert not out.exists() and journal.exists()
+    r = run_cli("stream", "--port", "sim:grasp", "--no-udp", "-o", str(out), "--duration", "1")
+    assert r.returncode == 2 and "solved.csv.journal is there" in r.stderr
+    r = run_cli("recover", str(journal), "--remove")
+    assert r.returncode == 0, r.stderr
+    solved = read_table(out)
+    line = next(ln for ln in r.stdout.splitlines() if " frames over " in ln)
+    assert len(solved) == int(line.split()[0]) > 100  # 100 Hz for at least 1 s
+    assert np.all(np.diff(solved.time) > 0) and np.mean(solved["valid"]) > 0.9
+    ok = solved["valid"] == 1
+    assert np.all(np.isfinite(solved["index_distal_joint"][ok]))
+    assert np.all(solved["index_tip_error"][ok] < 0.003)  # solved postures, not zeros
+    assert np.ptp(solved["index_proximal_joint"][ok]) > 0.1  # the grasp moves
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["solved.csv"]
+
+
 def test_stream_replay_matches_solve(tmp_path):
     """stream --port replay: solves every frame as `solve` does (same warm starts)."""
     from coupled_ik.drivers.simulated import SimulatedSource

@@ -1,22 +1,30 @@
-"""The journal of a recording in progress: every sample on disk as it arrives.
+"""Journals of commands in progress: what they will write, on disk as it arrives.
 
 ``coupled-ik record`` keeps its samples in memory and writes the recording once, at the end
-(the board clock is mapped onto the host's after the last sample). A crash, a kill or a power
-cut before that end would lose the whole session, so every sample also goes to a journal,
+(the board clock is mapped onto the host's after the last sample); ``coupled-ik stream -o``
+likewise writes its solved frames at the end. A crash, a kill or a power cut before that end
+would lose the whole session, so every sample (every solved frame) also goes to a journal,
 ``<output>.journal``, flushed to the disk about once a second. A clean end (the duration, a
-Ctrl-C, the device giving up) writes the recording and deletes the journal; a second Ctrl-C
-(abort) deletes it too. A journal left behind is an interrupted recording:
-``coupled-ik recover <output>.journal`` writes the recording it holds, the same file ``record``
-would have written from those samples.
+Ctrl-C, the device giving up) writes the output and deletes the journal; a second Ctrl-C
+(abort) deletes it too. A journal left behind is an interrupted run:
+``coupled-ik recover <output>.journal`` writes the file it holds, the same file the command
+would have written from those samples (frames).
 
-Format: JSON Lines. The first line is a header ``{"coupled_ik_record_journal": 1, "output":
-...}``. A names line ``{"raw": [glove joints], "angles": [glove joints]}`` gives the channels
-of the sample lines after it (written again when they change); a sample line is ``[time,
-device_time, received_time, ok, reason, raw values, angle values]`` (seconds on the host's
-monotonic clock and the board's, ``null`` where unknown; counts and rad in the order of the
-names). NaN is written as ``NaN``. About 300 bytes a sample with 10 raw and 10 angle
-channels (10 MB a minute at 500 Hz). The last line may be cut short by the crash: it is
-skipped and counted.
+Format: JSON Lines; NaN is written as ``NaN``; the last line may be cut short by the crash:
+it is skipped and counted.
+
+- ``record``: a header ``{"coupled_ik_record_journal": 1, "output": ...}``. A names line
+  ``{"raw": [glove joints], "angles": [glove joints]}`` gives the channels of the sample
+  lines after it (written again when they change); a sample line is ``[time, device_time,
+  received_time, ok, reason, raw values, angle values]`` (seconds on the host's monotonic
+  clock and the board's, ``null`` where unknown; counts and rad in the order of the names).
+  About 300 bytes a sample with 10 raw and 10 angle channels (10 MB a minute at 500 Hz).
+- ``stream``: a header ``{"coupled_ik_stream_journal": 1, "output": ...}``; once the first
+  sample is solved, a names line ``{"joints": [hand joints], "digits": [digits]}``; a frame
+  line is ``[time, [joint angles], valid, converged, iterations, [fingertip errors],
+  latency]`` (s from the first sample, rad in the order of the joints, 1/0, 1/0, QP steps, m
+  in the order of the digits, s), the values of a row of the output. About 540 bytes a frame
+  for the whole hand (16 MB a minute at 500 Hz), about 40 us of CPU to write.
 """
 
 from __future__ import annotations
@@ -35,32 +43,36 @@ log = logging.getLogger(__name__)
 
 SUFFIX = ".journal"
 FORMAT_KEY = "coupled_ik_record_journal"
+STREAM_FORMAT_KEY = "coupled_ik_stream_journal"
 VERSION = 1
 SYNC_INTERVAL = 1.0  # s between two flushes to the disk
 
 
 def journal_path(output: Path) -> Path:
-    """Where the journal of a recording to ``output`` goes: ``<output>.journal``."""
+    """Where the journal of a command writing ``output`` goes: ``<output>.journal``."""
     return output.with_name(output.name + SUFFIX)
 
 
-class Journal:
-    """Appends samples to ``<output>.journal`` (see the module docstring).
+class _LineJournal:
+    """A JSON Lines file next to an output, flushed to the disk about once a second.
 
-    A write that fails once recording runs (a full disk) stops the journal, with a warning,
-    and the recording goes on in memory: the journal is a safeguard, not the recording.
+    A write that fails once the command runs (a full disk) stops the journal, with a
+    warning, and the command goes on in memory: the journal is a safeguard, not the output.
     ``failed`` says why it stopped.
 
     Raises:
-        RecordingError: a journal is there already (an earlier recording to ``output`` that
-            did not finish), or it cannot be created.
+        RecordingError: a journal is there already (an earlier run to ``output`` that did not
+            finish), or it cannot be created.
     """
+
+    format_key = FORMAT_KEY
+    what = "recording"  # for the messages
 
     def __init__(self, output: Path, clock=time.monotonic):
         self.path = journal_path(output)
         if self.path.exists():
             raise RecordingError(
-                f"{self.path.name} is there: an earlier recording to {output.name} did not "
+                f"{self.path.name} is there: an earlier {self.what} to {output.name} did not "
                 f"finish. Recover it (coupled-ik recover {self.path}) or delete it",
                 self.path,
             )
@@ -70,10 +82,60 @@ class Journal:
             raise RecordingError(f"cannot create the journal: {exc.strerror}", self.path) from exc
         self._clock = clock
         self._dumps = json.JSONEncoder(separators=(",", ":")).encode
-        self._file.write(self._dumps({FORMAT_KEY: VERSION, "output": output.name}) + "\n")
+        self._file.write(self._dumps({self.format_key: VERSION, "output": output.name}) + "\n")
         self._synced = clock()
-        self._names: tuple[tuple[str, ...], tuple[str, ...]] | None = None
         self.failed: str | None = None
+
+    def _write(self, *items) -> None:
+        """Lines of ``items`` (JSON values); flushed when the last flush is a second old."""
+        if self.failed is not None:
+            return
+        try:
+            for item in items:
+                self._file.write(self._dumps(item) + "\n")
+            if self._clock() - self._synced >= SYNC_INTERVAL:
+                self.sync()
+        except OSError as exc:
+            self._fail(exc)
+
+    def sync(self) -> None:
+        """Everything added so far onto the disk."""
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self._synced = self._clock()
+
+    def _fail(self, exc: OSError) -> None:
+        self.failed = exc.strerror or str(exc)
+        log.warning(
+            "%s: %s; the journal stops here, the %s goes on in memory",
+            self.path,
+            self.failed,
+            self.what,
+        )
+        try:
+            self._file.close()
+        except OSError:
+            pass
+
+    def close(self, remove: bool) -> None:
+        """Close; delete the journal when ``remove`` (the output is written, or abandoned)."""
+        try:
+            if not self._file.closed:
+                if not remove:
+                    self.sync()
+                self._file.close()
+        except OSError as exc:
+            self._fail(exc)
+        if remove:
+            self.path.unlink(missing_ok=True)
+
+
+class Journal(_LineJournal):
+    """Appends ``record``'s samples to ``<output>.journal`` (see the module docstring)."""
+
+    def __init__(self, output: Path, clock=time.monotonic):
+        super().__init__(output, clock)
+        self._names: tuple[tuple[str, ...], tuple[str, ...]] | None = None
 
     def add(self, sample, converted) -> None:
         """One sample (a GloveSample and its conversion), on disk within a second."""
@@ -90,45 +152,28 @@ class Journal:
             list(raw.values()),
             list(angles.values()),
         ]
-        try:
-            if names != self._names:
-                self._file.write(self._dumps({"raw": names[0], "angles": names[1]}) + "\n")
-                self._names = names
-            self._file.write(self._dumps(line) + "\n")
-            if self._clock() - self._synced >= SYNC_INTERVAL:
-                self.sync()
-        except OSError as exc:
-            self._fail(exc)
+        if names != self._names:
+            self._names = names
+            self._write({"raw": names[0], "angles": names[1]}, line)
+        else:
+            self._write(line)
 
-    def sync(self) -> None:
-        """Everything added so far onto the disk."""
-        self._file.flush()
-        os.fsync(self._file.fileno())
-        self._synced = self._clock()
 
-    def _fail(self, exc: OSError) -> None:
-        self.failed = exc.strerror or str(exc)
-        log.warning(
-            "%s: %s; the journal stops here, the recording goes on in memory",
-            self.path,
-            self.failed,
-        )
-        try:
-            self._file.close()
-        except OSError:
-            pass
+class StreamJournal(_LineJournal):
+    """Appends ``stream``'s solved frames to ``<output>.journal`` (see the module docstring)."""
 
-    def close(self, remove: bool) -> None:
-        """Close; delete the journal when ``remove`` (the recording is written, or abandoned)."""
-        try:
-            if not self._file.closed:
-                if not remove:
-                    self.sync()
-                self._file.close()
-        except OSError as exc:
-            self._fail(exc)
-        if remove:
-            self.path.unlink(missing_ok=True)
+    format_key = STREAM_FORMAT_KEY
+    what = "stream"
+
+    def start(self, joint_names, digits) -> None:
+        """The columns of the frames to come: the hand joints and the digits solved."""
+        self._write({"joints": list(joint_names), "digits": list(digits)})
+
+    def add(self, t, q, valid, converged, iterations, tip, latency) -> None:
+        """One solved frame, the arguments of :meth:`SolvedTable.add
+        <coupled_ik.commands.stream.SolvedTable.add>` (``q`` and ``tip`` as lists in the
+        order of :meth:`start`)."""
+        self._write([t, q, 1 if valid else 0, 1 if converged else 0, iterations, tip, latency])
 
 
 @dataclass(frozen=True)
@@ -149,10 +194,49 @@ class JournalEntry:
     angles: dict[str, float]
 
 
-def read_journal(path: Path) -> tuple[str, list[JournalEntry], list[int]]:
-    """The output name, the samples, and the line numbers that could not be read.
+@dataclass(frozen=True)
+class StreamFrame:
+    """A solved frame as a stream journal keeps it: the arguments of
+    :meth:`SolvedTable.add <coupled_ik.commands.stream.SolvedTable.add>`."""
 
-    A line cut short at the end (the crash) or one that is not a sample is skipped and its
+    time: float
+    q: list[float]
+    valid: bool
+    converged: bool
+    iterations: int
+    tip: list[float]  # m, in the order of JournalContents.digits
+    latency: float
+
+
+@dataclass(frozen=True)
+class JournalContents:
+    """What :func:`read_journal` read.
+
+    Attributes:
+        kind: ``"record"`` (entries are :class:`JournalEntry`) or ``"stream"``
+            (:class:`StreamFrame`).
+        output: the output's name in the header ("" when missing).
+        entries: in the order written.
+        bad: the numbers of the lines that could not be read (skipped).
+        joint_names: a stream journal's hand joints (the order of ``StreamFrame.q``).
+        digits: a stream journal's digits (the order of ``StreamFrame.tip``).
+    """
+
+    kind: str
+    output: str
+    entries: list
+    bad: list[int]
+    joint_names: tuple[str, ...] = ()
+    digits: tuple[str, ...] = ()
+
+
+_KINDS = {FORMAT_KEY: "record", STREAM_FORMAT_KEY: "stream"}
+
+
+def read_journal(path: Path) -> JournalContents:
+    """A record or stream journal: its output name, entries, and the lines it could not read.
+
+    A line cut short at the end (the crash) or one that is not an entry is skipped and its
     number returned, so that the caller can count and report it.
 
     Raises:
@@ -166,10 +250,10 @@ def read_journal(path: Path) -> tuple[str, list[JournalEntry], list[int]]:
         with f:
             return _read(path, f)
     except UnicodeDecodeError as exc:
-        raise RecordingError(f"not a coupled-ik record journal (not text: {exc})", path) from exc
+        raise RecordingError(f"not a coupled-ik journal (not text: {exc})", path) from exc
 
 
-def _read(path: Path, f) -> tuple[str, list[JournalEntry], list[int]]:
+def _read(path: Path, f) -> JournalContents:
     """The body of :func:`read_journal`, on the open file."""
     lines = _lines(f)
     header = next(lines, None)
@@ -177,12 +261,20 @@ def _read(path: Path, f) -> tuple[str, list[JournalEntry], list[int]]:
         head = json.loads(header[1]) if header else None
     except ValueError:
         head = None
-    if not isinstance(head, dict) or head.get(FORMAT_KEY) != VERSION:
+    kind = None
+    if isinstance(head, dict):
+        kind = next((k for key, k in _KINDS.items() if head.get(key) == VERSION), None)
+    if kind is None:
         raise RecordingError(
-            f'not a coupled-ik record journal (expected a header with "{FORMAT_KEY}": {VERSION})',
+            f'not a coupled-ik journal (expected a header with "{FORMAT_KEY}": {VERSION} or '
+            f'"{STREAM_FORMAT_KEY}": {VERSION})',
             path,
             line=1,
         )
+    output = head.get("output")
+    output = output if isinstance(output, str) else ""
+    if kind == "stream":
+        return _read_frames(lines, output)
     entries, bad = [], []
     raw_names = angle_names = None  # from the last names line
     for number, text in lines:
@@ -206,8 +298,40 @@ def _read(path: Path, f) -> tuple[str, list[JournalEntry], list[int]]:
             bad.append(number)
             continue
         entries.append(entry)
-    output = head.get("output")
-    return (output if isinstance(output, str) else ""), entries, bad
+    return JournalContents("record", output, entries, bad)
+
+
+def _read_frames(lines, output: str) -> JournalContents:
+    """The frames of a stream journal (after its header): one names line, then the frames."""
+    frames, bad = [], []
+    joints: tuple[str, ...] | None = None
+    digits: tuple[str, ...] = ()
+    for number, text in lines:
+        try:
+            item = json.loads(text)
+            if isinstance(item, dict):
+                names = tuple(str(n) for n in item["joints"]), tuple(str(d) for d in item["digits"])
+                if joints is not None and names != (joints, digits):
+                    raise ValueError("the columns of a stream do not change")
+                joints, digits = names
+                continue
+            t, q, valid, converged, iterations, tip, latency = item
+            if joints is None or len(q) != len(joints) or len(tip) != len(digits):
+                raise ValueError("values do not match the names")
+            frame = StreamFrame(
+                float(t),
+                [float(v) for v in q],
+                bool(valid),
+                bool(converged),
+                int(iterations),
+                [float(v) for v in tip],
+                float(latency),
+            )
+        except (ValueError, TypeError, KeyError):
+            bad.append(number)
+            continue
+        frames.append(frame)
+    return JournalContents("stream", output, frames, bad, joints or (), digits)
 
 
 def _lines(f) -> Iterator[tuple[int, str]]:

@@ -1,11 +1,13 @@
-"""``coupled-ik recover``: the recording an interrupted ``coupled-ik record`` left in its journal.
+"""``coupled-ik recover``: the file an interrupted ``record`` or ``stream -o`` left in its journal.
 
-``record`` writes every sample to ``<output>.journal`` as it arrives and deletes the journal
-once the recording is written (:mod:`coupled_ik.commands.journal`). After a crash, a kill or
-a power cut the journal is still there; this command writes the recording from it, with the
-same columns and the same board-to-host clock mapping ``record`` would have used, atomically.
-A last line cut short by the crash is skipped and counted. The journal is kept until you
-delete it (``--remove`` deletes it once the recording is written).
+``record`` writes every sample to ``<output>.journal`` as it arrives, ``stream -o`` every
+solved frame, and each deletes its journal once the output is written
+(:mod:`coupled_ik.commands.journal`). After a crash, a kill or a power cut the journal is
+still there; this command writes the output from it, atomically: a recording with the same
+columns and the same board-to-host clock mapping ``record`` would have used, or the solved
+frames ``stream`` would have written. A last line cut short by the crash is skipped and
+counted. The journal is kept until you delete it (``--remove`` deletes it once the output is
+written).
 """
 
 from __future__ import annotations
@@ -27,8 +29,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--output",
         type=Path,
         default=None,
-        metavar="REC",
-        help="the recording to write (default: the journal's name without .journal)",
+        metavar="OUT",
+        help="the file to write (default: the journal's name without .journal)",
     )
     p.add_argument(
         "--remove", action="store_true", help="delete the journal once the recording is written"
@@ -37,26 +39,28 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     path = args.journal
-    name, entries, bad = read_journal(path)
+    journal = read_journal(path)
     if args.output is not None:
         output = args.output
     elif path.name.endswith(SUFFIX) and len(path.name) > len(SUFFIX):
         output = path.with_name(path.name[: -len(SUFFIX)])
     else:
-        output = path.with_name(name) if name else None
+        output = path.with_name(journal.output) if journal.output else None
     if output is None:
-        raise RecordingError("cannot tell the output's name: give -o REC", path)
+        raise RecordingError("cannot tell the output's name: give -o OUT", path)
     output = live.check_output_path(output)
-    if not entries:
-        raise RecordingError("the journal holds no sample; nothing written", path)
-    table = RecordingTable()
-    for e in entries:
-        table.add(e.sample, Converted(e.angles, e.raw, e.ok, e.reason))
-    columns = write_recording(output, table)
+    if not journal.entries:
+        what = "sample" if journal.kind == "record" else "solved frame"
+        raise RecordingError(f"the journal holds no {what}; nothing written", path)
+    if journal.kind == "record":
+        lines = _write_recording(output, journal.entries)
+    else:
+        lines = _write_frames(output, journal)
     print(f"{path} -> {output}")
-    for line in summary(table, columns):
+    for line in lines:
         if line:
             print(line)
+    bad = journal.bad
     if bad:
         shown = ", ".join(str(n) for n in bad[:5]) + (", ..." if len(bad) > 5 else "")
         print(f"  unreadable lines skipped: {len(bad)} (line {shown}; a crash cuts the last one)")
@@ -64,3 +68,25 @@ def run(args: argparse.Namespace) -> int:
         path.unlink()
         print(f"  removed {path}")
     return 0
+
+
+def _write_recording(output: Path, entries) -> tuple[str, ...]:
+    """What ``record`` would have written from these samples; the summary lines."""
+    table = RecordingTable()
+    for e in entries:
+        table.add(e.sample, Converted(e.angles, e.raw, e.ok, e.reason))
+    return summary(table, write_recording(output, table))
+
+
+def _write_frames(output: Path, journal) -> tuple[str, ...]:
+    """What ``stream -o`` would have written from these frames; the summary line."""
+    from coupled_ik.commands.stream import SolvedTable, write_frames
+
+    table = SolvedTable(journal.joint_names, journal.digits)
+    for f in journal.entries:
+        table.add(f.time, f.q, f.valid, f.converged, f.iterations, f.tip, f.latency)
+    cols = write_frames(output, table)
+    valid = int(cols["valid"].sum())
+    span = float(cols["time"][-1] - cols["time"][0])
+    n = len(table)
+    return (f"  {n} frames over {span:.2f} s, solved {valid}, invalid {n - valid}",)

@@ -55,7 +55,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=Path,
         metavar="OUT",
         help="also write the solved frames (.csv or .parquet), as `solve` does, with the "
-        "latency of each",
+        "latency of each; journaled to OUT.journal while streaming (`coupled-ik recover` "
+        "after a crash)",
     )
     p.add_argument(
         "--max-lag",
@@ -174,14 +175,16 @@ class SolvedTable:
         self.latency = array("d")
 
     def add(self, t, q, valid, converged, iterations, tip, latency) -> None:
+        """One frame: time (s), the joint angles (rad) and the fingertip errors (m) in the
+        order of the joints and digits, valid and converged flags, QP steps, latency (s)."""
         self.time.append(t)
         for n, v in zip(self.joint_names, q):
             self.q[n].append(v)
         self.valid.append(1 if valid else 0)
         self.converged.append(1 if converged else 0)
         self.iterations.append(int(iterations))
-        for d in self.digits:
-            self.tip[d].append(tip.get(d, math.nan) if tip else math.nan)
+        for d, e in zip(self.digits, tip):
+            self.tip[d].append(e)
         self.latency.append(latency)
 
     def __len__(self) -> int:
@@ -211,12 +214,15 @@ class LiveSolver:
         pipeline: the estimation chain.
         converter: raw counts -> rad.
         publisher: a :class:`~coupled_ik.drivers.network.UdpPublisher`, or None.
+        journal: a :class:`~coupled_ik.commands.journal.StreamJournal` that gets every row
+            of :attr:`table` as it is added, or None.
     """
 
-    def __init__(self, pipeline, converter: live.SampleConverter, publisher=None):
+    def __init__(self, pipeline, converter: live.SampleConverter, publisher=None, journal=None):
         import numpy as np
 
         self.pipeline = pipeline
+        self.journal = journal
         self.converter = converter
         self.publisher = publisher
         self.joint_names = tuple(pipeline.hand.joint_names)
@@ -251,6 +257,9 @@ class LiveSolver:
         )
         self.frames = self.pipeline.stream(self.digits)
         self.table = SolvedTable(self.joint_names, self.digits)
+        self._no_tip = [math.nan] * len(self.digits)
+        if self.journal is not None:
+            self.journal.start(self.joint_names, self.digits)
 
     def _reject(self, reason: str) -> None:
         self.invalid += 1
@@ -303,15 +312,26 @@ class LiveSolver:
         if self.table is not None:
             if self.t0 is None:
                 self.t0 = sample.time
-            self.table.add(
-                sample.time - self.t0,
-                q.tolist(),
-                sol is not None,
-                sol is not None and sol.converged,
-                sol.iterations if sol is not None else 0,
-                sol.tip_position_error if sol is not None else None,
-                latency,
-            )
+            if sol is None:
+                row = (sample.time - self.t0, q.tolist(), False, False, 0, self._no_tip, latency)
+            else:
+                tip = sol.tip_position_error
+                tip = [tip.get(d, math.nan) for d in self.digits]
+                row = (sample.time - self.t0, q.tolist(), True, bool(sol.converged),
+                       int(sol.iterations), tip, latency)  # fmt: skip
+            self.table.add(*row)
+            if self.journal is not None:
+                self.journal.add(*row)
+
+
+def write_frames(output: Path, table: SolvedTable) -> dict:
+    """Write the solved frames to ``output`` atomically; returns the columns."""
+    from coupled_ik.recordings import write_table
+
+    cols = table.columns()
+    _strictly_increasing(cols)
+    write_table(output, cols)
+    return cols
 
 
 def _strictly_increasing(cols) -> None:
@@ -342,7 +362,7 @@ def _frame_rate(source, rate: float) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
-    from coupled_ik.drivers.network import UdpPublisher
+    from coupled_ik.commands.journal import StreamJournal
     from coupled_ik.pipeline import Pipeline
 
     live.check_source_arguments(args)
@@ -362,11 +382,50 @@ def run(args: argparse.Namespace) -> int:
         hand, glove, common.make_solver(args, hand), T_palm_glove, sensors,
         alignment_tracker=tracker,
     )  # fmt: skip
+    # refuses to start over an unfinished stream's journal
+    journal = None if output is None else StreamJournal(output)
+    ls = LiveSolver(pipeline, live.SampleConverter(sensors), journal=journal)
+    done_with_journal = False  # the frames are written (or there are none, or an abort)
+    try:
+        code, failure = _stream(args, output, udp, source, ls)
+        done_with_journal = True
+    except KeyboardInterrupt:  # a second Ctrl-C: abort, nothing kept
+        done_with_journal = True
+        raise
+    except BaseException:
+        if ls.journal is not None and ls.table is not None and len(ls.table):
+            held = (
+                f"the frames before the journal stopped ({journal.failed})"
+                if journal.failed
+                else f"the {len(ls.table)} frames solved"
+            )
+            print(
+                f"coupled-ik stream: {held} are in {journal.path}: "
+                f"coupled-ik recover {journal.path}",
+                file=sys.stderr,
+            )
+        else:
+            done_with_journal = True
+        raise
+    finally:
+        if journal is not None:
+            journal.close(remove=done_with_journal)
+    if failure is not None:  # the device gave up: the frames are written, then the error
+        raise failure
+    return code
+
+
+def _stream(args, output, udp, source, ls: LiveSolver) -> tuple[int, CoupledIKError | None]:
+    """Stream ``source`` through ``ls`` and write ``output``: the exit code and the device
+    failure that ended the stream (after writing what it sent), if any."""
+    from coupled_ik.drivers.network import UdpPublisher
+
+    pipeline = ls.pipeline
     publisher = None
     if udp is not None:
-        publisher = UdpPublisher(udp[0], udp[1], side=hand.side)
+        publisher = UdpPublisher(udp[0], udp[1], side=pipeline.hand.side)
         publisher.open()
-    ls = LiveSolver(pipeline, live.SampleConverter(sensors), publisher)
+        ls.publisher = publisher
     status = live.StatusLine("stream", args.status_interval)
     failure: CoupledIKError | None = None
     received = None
@@ -410,11 +469,10 @@ def run(args: argparse.Namespace) -> int:
             publisher.close()
 
     if output is not None and ls.table is not None and len(ls.table):
-        from coupled_ik.recordings import write_table
-
-        cols = ls.table.columns()
-        _strictly_increasing(cols)
-        write_table(output, cols)
+        write_frames(output, ls.table)
+    if ls.journal is not None:  # the frames are written (or there are none)
+        ls.journal.close(remove=True)
+        ls.journal = None
     summary = {
         "port": args.port,
         "solver": pipeline.solver.name,
@@ -452,11 +510,9 @@ def run(args: argparse.Namespace) -> int:
         with atomic_open(args.summary_json, "w") as f:
             json.dump(_jsonable(summary), f, indent=2)
             f.write("\n")
-    if failure is not None:
-        raise failure
     if received.count == 0:
-        raise DeviceError(f"{args.port}: no sample received in {elapsed:.1f} s")
-    return 0
+        raise failure or DeviceError(f"{args.port}: no sample received in {elapsed:.1f} s")
+    return 0, failure
 
 
 def _jsonable(x):

@@ -33,7 +33,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="the file to write (default: the journal's name without .journal)",
     )
     p.add_argument(
-        "--remove", action="store_true", help="delete the journal once the recording is written"
+        "--remove", action="store_true", help="delete the journal once the output is written"
     )
 
 

@@ -13,7 +13,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from coupled_ik.commands.journal import Journal, StreamJournal, journal_path, read_journal
+from coupled_ik.commands.journal import (
+    Journal,
+    StreamJournal,
+    journal_path,
+    journaled,
+    read_journal,
+)
 from coupled_ik.commands.live import Converted
 from coupled_ik.commands.record import RecordingTable, write_recording
 from coupled_ik.commands.stream import SolvedTable, write_frames
@@ -58,6 +64,15 @@ def _recover(journal: Path, *args: str) -> subprocess.CompletedProcess:
     )  # fmt: skip
 
 
+def _assert_same_table(path: Path, expected: Path):
+    """The file at ``path`` holds ``expected``'s columns, value for value; returns it."""
+    got, want = read_table(path), read_table(expected)
+    assert list(got.columns) == list(want.columns)
+    for name in want.columns:
+        np.testing.assert_array_equal(got[name], want[name], err_msg=name)  # NaN included
+    return got
+
+
 @pytest.mark.parametrize("device_clock", [True, False])
 def test_recover_writes_what_record_would_have(tmp_path, device_clock):
     out = tmp_path / "rec.csv"
@@ -73,10 +88,7 @@ def test_recover_writes_what_record_would_have(tmp_path, device_clock):
 
     r = _recover(journal_path(out))
     assert r.returncode == 0, r.stderr
-    got, want = read_table(out), read_table(expected)
-    assert list(got.columns) == list(want.columns)
-    for name in want.columns:
-        np.testing.assert_array_equal(got[name], want[name], err_msg=name)  # NaN included
+    _assert_same_table(out, expected)
     assert "400 samples" in r.stdout and "invalid 57" in r.stdout
     assert "unreadable" not in r.stdout
 
@@ -189,10 +201,7 @@ def test_recover_writes_what_stream_would_have(tmp_path):
 
     r = _recover(journal_path(out))
     assert r.returncode == 0, r.stderr
-    got, want = read_table(out), read_table(expected)
-    assert list(got.columns) == list(want.columns)
-    for name in want.columns:
-        np.testing.assert_array_equal(got[name], want[name], err_msg=name)  # NaN included
+    got = _assert_same_table(out, expected)
     assert np.all(np.diff(got["time"]) > 0)
     assert "200 frames" in r.stdout and "invalid 18" in r.stdout
     assert "unreadable lines skipped: 1" in r.stdout
@@ -220,3 +229,50 @@ def test_stream_journal_lines_that_cannot_be_read(tmp_path):
     StreamJournal(empty).close(remove=False)
     r = _recover(journal_path(empty))
     assert r.returncode == 2 and "no solved frame" in r.stderr and not empty.exists()
+
+
+def test_journaled_keeps_the_journal_only_when_a_failure_leaves_unwritten_entries(tmp_path, capsys):
+    """How a command's run ends its journal: deleted on a return, an abort (a second Ctrl-C)
+    and a failure before anything was journaled; kept, and named on stderr, on a failure with
+    entries the output does not hold."""
+
+    def fail(exc):
+        def body():
+            raise exc
+
+        return body
+
+    cases = [  # body, entries held, the journal kept
+        (lambda: 7, 5, False),
+        (fail(KeyboardInterrupt()), 5, False),
+        (fail(OSError("disk full")), 0, False),
+        (fail(OSError("disk full")), 5, True),
+    ]
+    for i, (body, held, kept) in enumerate(cases):
+        out = tmp_path / f"solved{i}.csv"
+        journal = StreamJournal(out)
+        try:
+            result = journaled(journal, body, lambda n=held: n, "stream", "frames solved")
+        except (KeyboardInterrupt, OSError):
+            pass
+        else:
+            assert result == 7
+        assert journal_path(out).exists() == kept, i
+        err = capsys.readouterr().err
+        if kept:
+            assert err == (
+                f"coupled-ik stream: the 5 frames solved are in {journal.path}: "
+                f"coupled-ik recover {journal.path}\n"
+            )
+        else:
+            assert err == ""
+    # a journal that stopped on a failed write says so: it holds the entries before that
+    out = tmp_path / "rec.csv"
+    journal = Journal(out)
+    journal.failed = "No space left on device"
+    with pytest.raises(RuntimeError):
+        journaled(journal, fail(RuntimeError()), lambda: 3, "record", "samples received")
+    assert journal_path(out).exists()
+    assert "the samples before the journal stopped (No space left on device)" in (
+        capsys.readouterr().err
+    )

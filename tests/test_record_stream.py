@@ -127,6 +127,23 @@ def test_ctrl_c_stops_cleanly_and_keeps_every_sample(emulator_exe, tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["rec.csv"]  # no temporary file left
 
 
+def _kill_once_running(*args: str, ready: str) -> None:
+    """Run the command until its first stderr line holds ``ready``, 2.5 s more (at least two
+    journal flushes, one a second), then SIGKILL it: no handler runs, as in a crash."""
+    proc = subprocess.Popen(
+        cli(*args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
+    )
+    try:
+        up, _, _ = select.select([proc.stderr], [], [], 60.0)
+        assert up and ready in proc.stderr.readline()
+        time.sleep(2.5)
+        proc.kill()
+        proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
 def test_a_killed_record_leaves_a_journal_that_recover_writes(emulator_exe, tmp_path, sensors):
     """SIGKILL (no handler runs): no recording under the output name, every sample flushed
     before the kill in the journal; ``recover`` writes it as ``record`` would, skipping and
@@ -134,20 +151,10 @@ def test_a_killed_record_leaves_a_journal_that_recover_writes(emulator_exe, tmp_
     out = tmp_path / "rec.csv"
     journal = tmp_path / "rec.csv.journal"
     with Emulator(emulator_exe, "--rate", "0", "--waveform", "ramp") as emu:
-        proc = subprocess.Popen(
-            cli("record", "--port", emu.path, "-o", str(out), "--rate", "500",
-                "--sensors", str(SENSORS)),
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+        _kill_once_running(
+            "record", "--port", emu.path, "-o", str(out), "--rate", "500",
+            "--sensors", str(SENSORS), ready="recording",
         )  # fmt: skip
-        try:
-            ready, _, _ = select.select([proc.stderr], [], [], 30.0)
-            assert ready and "recording" in proc.stderr.readline()
-            time.sleep(2.5)  # at least two flushes (one a second)
-            proc.kill()
-            proc.communicate(timeout=30)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
     assert not out.exists() and journal.exists()
     with open(journal, "a") as f:
         f.write("[12.5,null,")  # what a crash in the middle of a line leaves
@@ -406,20 +413,10 @@ def test_a_killed_stream_leaves_a_journal_that_recover_writes(tmp_path):
     solved.csv.journal, and ``recover`` writes them as ``stream -o`` would have."""
     out = tmp_path / "solved.csv"
     journal = tmp_path / "solved.csv.journal"
-    proc = subprocess.Popen(
-        cli("stream", "--port", "sim:grasp", "--sensors", str(SENSORS), "--no-udp",
-            "-o", str(out)),
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+    _kill_once_running(
+        "stream", "--port", "sim:grasp", "--sensors", str(SENSORS), "--no-udp", "-o", str(out),
+        ready="streaming sim:grasp",
     )  # fmt: skip
-    try:
-        ready, _, _ = select.select([proc.stderr], [], [], 60.0)
-        assert ready and "streaming sim:grasp" in proc.stderr.readline()
-        time.sleep(2.5)  # at least two flushes (one a second)
-        proc.kill()
-        proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
     assert not out.exists() and journal.exists()
     r = run_cli("stream", "--port", "sim:grasp", "--no-udp", "-o", str(out), "--duration", "1")
     assert r.returncode == 2 and "solved.csv.journal is there" in r.stderr

@@ -32,14 +32,18 @@ from __future__ import annotations
 import json
 import logging
 import os
+import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 from coupled_ik.errors import RecordingError
 
 log = logging.getLogger(__name__)
+
+T = TypeVar("T")
 
 SUFFIX = ".journal"
 FORMAT_KEY = "coupled_ik_record_journal"
@@ -174,6 +178,55 @@ class StreamJournal(_LineJournal):
         <coupled_ik.commands.stream.SolvedTable.add>` (``q`` and ``tip`` as lists in the
         order of :meth:`start`)."""
         self._write([t, q, 1 if valid else 0, 1 if converged else 0, iterations, tip, latency])
+
+
+def journaled(
+    journal: _LineJournal,
+    body: Callable[[], T],
+    held: Callable[[], int],
+    command: str,
+    entries: str,
+) -> T:
+    """Run a command's ``body()`` with its journal open, and end the journal as it ended.
+
+    The journal is deleted when ``body`` returns (the output is written, or there was nothing
+    to write), on an abort (a second Ctrl-C: ``KeyboardInterrupt``), and on a failure before
+    anything was journaled. On any other failure it is kept and stderr says how to recover it.
+
+    Args:
+        journal: the command's journal.
+        body: the command; its result is returned.
+        held: how many entries the journal holds that the output does not (0 once the
+            output is written).
+        command, entries: for the message, e.g. ``"record"`` and ``"samples received"``.
+    """
+    remove = False
+    try:
+        result = body()
+        remove = True
+        return result
+    except KeyboardInterrupt:
+        remove = True
+        raise
+    except BaseException:
+        n = held()
+        if n:
+            kind = entries.split()[0]
+            kept = (
+                f"the {kind} before the journal stopped ({journal.failed})"
+                if journal.failed
+                else f"the {n} {entries}"
+            )
+            print(
+                f"coupled-ik {command}: {kept} are in {journal.path}: "
+                f"coupled-ik recover {journal.path}",
+                file=sys.stderr,
+            )
+        else:
+            remove = True
+        raise
+    finally:
+        journal.close(remove=remove)
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,7 @@ from array import array
 from pathlib import Path
 
 from coupled_ik.commands import common, live
-from coupled_ik.commands.journal import Journal
+from coupled_ik.commands.journal import Journal, journaled
 from coupled_ik.errors import CoupledIKError, DeviceError
 
 READ_TIMEOUT = 0.1  # s: how often the loop checks Ctrl-C, the duration and the status line
@@ -207,30 +207,13 @@ def run(args: argparse.Namespace) -> int:
     sensors = common.load_sensors(args.sensors)
     journal = Journal(output)  # refuses to start over an unfinished recording's journal
     table = RecordingTable()
-    done_with_journal = False  # the samples are written (or there are none, or an abort)
-    try:
-        code, failure = _record(args, output, sensors, table, journal)
-        done_with_journal = True
-    except KeyboardInterrupt:  # a second Ctrl-C: abort, nothing kept
-        done_with_journal = True
-        raise
-    except BaseException:
-        if len(table):
-            held = (
-                f"the samples before the journal stopped ({journal.failed})"
-                if journal.failed
-                else f"the {len(table)} samples received"
-            )
-            print(
-                f"coupled-ik record: {held} are in {journal.path}: "
-                f"coupled-ik recover {journal.path}",
-                file=sys.stderr,
-            )
-        else:
-            done_with_journal = True
-        raise
-    finally:
-        journal.close(remove=done_with_journal)
+    code, failure = journaled(
+        journal,
+        lambda: _record(args, output, sensors, table, journal),
+        lambda: len(table),
+        "record",
+        "samples received",
+    )
     if failure is not None:  # the device gave up: what it sent is written, then the error
         raise failure
     return code

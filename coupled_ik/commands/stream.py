@@ -362,7 +362,7 @@ def _frame_rate(source, rate: float) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
-    from coupled_ik.commands.journal import StreamJournal
+    from coupled_ik.commands.journal import StreamJournal, journaled
     from coupled_ik.pipeline import Pipeline
 
     live.check_source_arguments(args)
@@ -385,31 +385,17 @@ def run(args: argparse.Namespace) -> int:
     # refuses to start over an unfinished stream's journal
     journal = None if output is None else StreamJournal(output)
     ls = LiveSolver(pipeline, live.SampleConverter(sensors), journal=journal)
-    done_with_journal = False  # the frames are written (or there are none, or an abort)
-    try:
+    if journal is None:
         code, failure = _stream(args, output, udp, source, ls)
-        done_with_journal = True
-    except KeyboardInterrupt:  # a second Ctrl-C: abort, nothing kept
-        done_with_journal = True
-        raise
-    except BaseException:
-        if ls.journal is not None and ls.table is not None and len(ls.table):
-            held = (
-                f"the frames before the journal stopped ({journal.failed})"
-                if journal.failed
-                else f"the {len(ls.table)} frames solved"
-            )
-            print(
-                f"coupled-ik stream: {held} are in {journal.path}: "
-                f"coupled-ik recover {journal.path}",
-                file=sys.stderr,
-            )
-        else:
-            done_with_journal = True
-        raise
-    finally:
-        if journal is not None:
-            journal.close(remove=done_with_journal)
+    else:
+        code, failure = journaled(
+            journal,
+            lambda: _stream(args, output, udp, source, ls),
+            # frames not in the output: _stream lets go of the journal once it is written
+            lambda: len(ls.table) if ls.journal is not None and ls.table is not None else 0,
+            "stream",
+            "frames solved",
+        )
     if failure is not None:  # the device gave up: the frames are written, then the error
         raise failure
     return code

@@ -252,7 +252,7 @@ def test_journaled_keeps_the_journal_only_when_a_failure_leaves_unwritten_entrie
         out = tmp_path / f"solved{i}.csv"
         journal = StreamJournal(out)
         try:
-            result = journaled(journal, body, lambda n=held: n, "stream", "frames solved")
+            result = journaled(journal, body, lambda n=held: n, "stream", "frames", "solved")
         except (KeyboardInterrupt, OSError):
             pass
         else:
@@ -271,7 +271,7 @@ def test_journaled_keeps_the_journal_only_when_a_failure_leaves_unwritten_entrie
     journal = Journal(out)
     journal.failed = "No space left on device"
     with pytest.raises(RuntimeError):
-        journaled(journal, fail(RuntimeError()), lambda: 3, "record", "samples received")
+        journaled(journal, fail(RuntimeError()), lambda: 3, "record", "samples", "received")
     assert journal_path(out).exists()
     assert "the samples before the journal stopped (No space left on device)" in (
         capsys.readouterr().err

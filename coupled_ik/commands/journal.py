@@ -186,6 +186,7 @@ def journaled(
     held: Callable[[], int],
     command: str,
     entries: str,
+    verb: str,
 ) -> T:
     """Run a command's ``body()`` with its journal open, and end the journal as it ended.
 
@@ -198,7 +199,8 @@ def journaled(
         body: the command; its result is returned.
         held: how many entries the journal holds that the output does not (0 once the
             output is written).
-        command, entries: for the message, e.g. ``"record"`` and ``"samples received"``.
+        command, entries, verb: for the message, e.g. ``"record"``, ``"samples"`` and
+            ``"received"``.
     """
     remove = False
     try:
@@ -211,11 +213,10 @@ def journaled(
     except BaseException:
         n = held()
         if n:
-            kind = entries.split()[0]
             kept = (
-                f"the {kind} before the journal stopped ({journal.failed})"
+                f"the {entries} before the journal stopped ({journal.failed})"
                 if journal.failed
-                else f"the {n} {entries}"
+                else f"the {n} {entries} {verb}"
             )
             print(
                 f"coupled-ik {command}: {kept} are in {journal.path}: "

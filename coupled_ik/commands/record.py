@@ -212,7 +212,8 @@ def run(args: argparse.Namespace) -> int:
         lambda: _record(args, output, sensors, table, journal),
         lambda: len(table),
         "record",
-        "samples received",
+        "samples",
+        "received",
     )
     if failure is not None:  # the device gave up: what it sent is written, then the error
         raise failure

@@ -394,7 +394,8 @@ def run(args: argparse.Namespace) -> int:
             # frames not in the output: _stream lets go of the journal once it is written
             lambda: len(ls.table) if ls.journal is not None and ls.table is not None else 0,
             "stream",
-            "frames solved",
+            "frames",
+            "solved",
         )
     if failure is not None:  # the device gave up: the frames are written, then the error
         raise failure

@@ -2,9 +2,9 @@
 
 :class:`Pipeline` holds the models and the solver; :meth:`Pipeline.solve_recording` runs a whole
 recording (warm-starting each frame from the previous one) and returns the output columns and a
-:class:`Summary`. Bad frames (NaN readings, raw values outside the sensor calibration) are marked
-``valid = 0`` with NaN joint angles and counted; they never abort the batch unless the policy
-says so.
+:class:`Summary`. Bad frames (NaN readings, raw values outside the sensor calibration, glove
+angles outside the glove's joint limits) are marked ``valid = 0`` with NaN joint angles and
+counted; they never abort the batch unless the policy says so.
 """
 
 from __future__ import annotations
@@ -31,6 +31,11 @@ from coupled_ik.recordings import (
 )
 
 INVALID_POLICIES = ("flag", "fail")
+
+OUTSIDE_GLOVE_LIMITS = "glove angle outside the glove's joint limits"
+"""The invalid-frame reason of a glove joint angle the glove cannot take (its URDF's limits,
+margins over the functional range included): a corrupt value, or a sensor calibration that
+does not fit the glove."""
 
 MIN_FRAMES_PER_JOB = 2000
 """Fewest valid frames per worker process of :meth:`Pipeline.solve_recording`: below it the
@@ -221,6 +226,7 @@ class Pipeline:
             raise CoupledIKError("Pipeline: T_palm_glove must be a finite 4x4 transform")
         self.T_palm_glove = T
         self.sensors = sensors
+        self._glove_limits = glove.joint_limits()
         self.alignment_tracker = self._make_tracker(alignment_tracker)
         self.tracking_digits: tuple[str, ...] = TRACKING_DIGITS
         """Digits the alignment tracker learns from (all digits are still solved)."""
@@ -329,6 +335,14 @@ class Pipeline:
         if nan.any():
             reasons["missing or NaN reading"] = int((nan & ok).sum())
         ok &= ~nan
+        outside = np.zeros(n, dtype=bool)
+        for name, (lo, hi) in self._glove_limits.items():
+            v = angles.get(name)
+            if v is not None:
+                outside |= (v < lo) | (v > hi)
+        if (outside & ok).any():
+            reasons[OUTSIDE_GLOVE_LIMITS] = int((outside & ok).sum())
+        ok &= ~outside
         if VALID_COLUMN in rec:
             flagged = rec[VALID_COLUMN] != 1
             if (flagged & ok).any():

@@ -69,6 +69,50 @@ def test_nan_frames_are_flagged_and_counted(recording, tmp_path, capsys):
     assert not out2.exists()
 
 
+def test_glove_angles_the_glove_cannot_take_are_flagged_and_counted(recording, tmp_path, capsys):
+    rec = read_table(recording)
+    cols = {k: rec[k].copy() for k in rec.names if not k.startswith("true_")}
+    cols["index_f_joint"][3] = 1e9  # a corrupt value (rad)
+    cols["thumb_t_joint"][8] = -2.5  # rad: beyond the thumb T joint's -120 deg
+    cols["middle_f_joint"][8] = np.nan  # the frame counts once, for its first reason
+    bad = tmp_path / "bad.csv"
+    write_table(bad, cols)
+    out = tmp_path / "out.csv"
+    assert main(["solve", str(bad), "-o", str(out), "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    assert "invalid 2" in text
+    assert "glove angle outside the glove's joint limits: 1, missing or NaN reading: 1" in text
+    res = read_table(out)
+    assert list(np.flatnonzero(res["valid"] == 0)) == [3, 8]
+    assert np.isnan(res["index_middle_joint"][3]) and np.isnan(res["thumb_distal_joint"][8])
+
+
+def test_a_bad_recording_among_several_is_skipped_and_fails_the_run(recording, tmp_path, capsys):
+    rec = read_table(recording)
+    paths = []
+    for i in range(2):
+        p = tmp_path / f"part{i}.csv"
+        write_table(p, {k: rec[k][i * 40 : (i + 1) * 40] for k in rec.names})
+        paths.append(str(p))
+    ragged = tmp_path / "ragged.csv"
+    lines = (tmp_path / "part0.csv").read_text().splitlines()
+    lines[4] += ",0.5"
+    ragged.write_text("\n".join(lines) + "\n")
+    outdir = tmp_path / "solved"
+    args = ["solve", paths[0], str(ragged), paths[1], "-o", str(outdir), "--no-progress"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "ragged.csv, line 5: ragged row" in err and "(skipped)" in err
+    assert "2 of 3 recordings solved; not solved: " in err and err.rstrip().endswith("ragged.csv")
+    assert sorted(p.name for p in outdir.iterdir()) == ["part0_solved.csv", "part1_solved.csv"]
+    assert len(read_table(outdir / "part1_solved.csv")) == 40
+    # --on-invalid fail stops at the first recording that fails
+    outdir2 = tmp_path / "solved2"
+    assert main([*args[:-2], str(outdir2), "--no-progress", "--on-invalid", "fail"]) == 2
+    assert "ragged row" in capsys.readouterr().err
+    assert sorted(p.name for p in outdir2.iterdir()) == ["part0_solved.csv"]
+
+
 def test_several_inputs_write_one_output_each(recording, tmp_path):
     rec = read_table(recording)
     paths = []

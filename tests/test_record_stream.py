@@ -434,12 +434,15 @@ def test_a_killed_stream_leaves_a_journal_that_recover_writes(tmp_path):
 
 
 def test_stream_replay_matches_solve(tmp_path):
-    """stream --port replay: solves every frame as `solve` does (same warm starts)."""
+    """stream --port replay: solves every frame as `solve` does (same warm starts), and flags
+    the same bad frames (here a glove angle the glove cannot take)."""
     from coupled_ik.drivers.simulated import SimulatedSource
 
     rec = SimulatedSource("pinch", realtime=False, rate=50).recording
     rec_path = tmp_path / "rec.csv"
-    write_table(rec_path, rec.table())
+    table = rec.table()
+    table["index_f_joint"][7] = 4.0  # rad: beyond the F joint's 175 deg
+    write_table(rec_path, table)
     out = tmp_path / "solved.csv"
     r = run_cli("stream", "--port", f"replay:{rec_path}", "--speed", "8", "--every-frame",
                 "--no-udp", "-o", str(out))  # fmt: skip
@@ -449,6 +452,9 @@ def test_stream_replay_matches_solve(tmp_path):
     got, ref = read_table(out), read_table(tmp_path / "ref.csv")
     assert len(got) == len(ref) == len(rec)
     np.testing.assert_array_equal(got["valid"], ref["valid"])
+    assert ref["valid"][7] == 0
+    for out in (r.stdout, expected.stdout):
+        assert "glove angle outside the glove's joint limits: 1" in out
     ok = ref["valid"] == 1
     assert ok.sum() > 0.9 * len(rec)
     for name in HAND_JOINT_NAMES:

@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import TextIO
 
 from coupled_ik.errors import CoupledIKError, RecordingError
+from coupled_ik.pipeline import OUTSIDE_GLOVE_LIMITS
 
 REPLAY_PREFIX = "replay:"
 SIM_PREFIX = "sim:"
@@ -225,7 +226,8 @@ class Converted:
     Attributes:
         angles: glove joint -> rad (angle channels, and raw channels the calibration covers).
         raw: glove joint -> counts (raw channels).
-        ok: every value is usable (finite, within the calibrated range, not stale).
+        ok: every value is usable (finite, within the calibrated range and the glove's joint
+            limits where given, not stale).
         reason: why not, for the counts in the summary.
     """
 
@@ -240,13 +242,16 @@ class SampleConverter:
 
     Raw channels (unit ``count``) are mapped by the sensor calibration (a polynomial per
     joint, evaluated by Horner's rule on floats: a few microseconds per sample) and checked
-    against its accepted range; angle channels are taken as they are.
+    against its accepted range; angle channels are taken as they are. With ``limits`` (a
+    glove's :meth:`~coupled_ik.models.glove.GloveModel.joint_limits`), an angle outside them
+    makes the sample invalid, as in a recording.
     """
 
-    def __init__(self, sensors=None):
+    def __init__(self, sensors=None, limits: Mapping[str, tuple[float, float]] | None = None):
         from coupled_ik.models.naming import GLOVE_JOINT_NAMES
 
         self.known = frozenset(GLOVE_JOINT_NAMES)
+        self.limits = [(name, float(lo), float(hi)) for name, (lo, hi) in (limits or {}).items()]
         self.maps: dict[str, tuple[tuple[float, ...], float, float]] = {}
         if sensors is not None:
             for joint in sensors.joint_names:
@@ -279,6 +284,12 @@ class SampleConverter:
                 angles[name] = angle
             else:
                 angles[name] = value
+        if reason is None:
+            for name, lo, hi in self.limits:
+                angle = angles.get(name)
+                if angle is not None and not lo <= angle <= hi:
+                    reason = OUTSIDE_GLOVE_LIMITS
+                    break
         if sample.stale:
             reason = reason or f"stale source ({', '.join(sample.stale)})"
         elif not sample.valid:

@@ -43,7 +43,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         choices=("flag", "fail"),
         default="flag",
         help="a bad frame is marked invalid and counted (flag, default) or stops "
-        "the run with exit code 2 (fail)",
+        "the run with exit code 2 (fail); of several recordings, one that cannot be "
+        "read or solved is reported and skipped, the others solved, and the run exits "
+        "with code 2 (flag), or it stops the run (fail)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
@@ -53,8 +55,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="N",
         help="worker processes (default: one per core): a recording is split into N "
-        "contiguous chunks, each starting with a cold solve of its first frame; 1 solves "
-        "it in this process",
+        "contiguous chunks, each but the first starting a little earlier (a lead-in of "
+        "frames, solved and thrown away) so that it is warm where the single stream "
+        "would be; 1 solves it in this process",
     )
     common.add_model_arguments(p)
     common.add_solver_arguments(p)
@@ -98,7 +101,6 @@ def _frame_rate(rec) -> float:
 
 def run(args: argparse.Namespace) -> int:
     from coupled_ik.pipeline import Pipeline
-    from coupled_ik.recordings import read_recording, write_table
 
     outputs = output_paths(args.recordings, args.output, args.format)
     hand = common.load_hand(args)
@@ -111,21 +113,44 @@ def run(args: argparse.Namespace) -> int:
         common.load_sensors(args.sensors),
     )
     progress = None if not args.no_progress else False
+    failed: list[Path] = []
     for rec_path, out_path in zip(args.recordings, outputs):
-        rec = read_recording(rec_path)
-        if args.track_alignment or args.track_rate is not None:
-            pipeline.alignment_tracker = pipeline._make_tracker(
-                common.make_tracker(args, pipeline.T_palm_glove, _frame_rate(rec))
-            )
-        cols, summary = pipeline.solve_recording(
-            rec,
-            progress=progress,
-            on_invalid=args.on_invalid,
-            label=rec_path.name,
-            jobs=args.jobs,
+        try:
+            _solve_one(args, pipeline, rec_path, out_path, progress)
+        except CoupledIKError as exc:
+            # One recording that cannot be read or solved does not cost the others: it is
+            # reported and skipped, and the run fails at the end (unless it stops at once).
+            if len(outputs) == 1 or args.on_invalid == "fail":
+                raise
+            print(f"coupled-ik solve: error: {exc} (skipped)", file=sys.stderr)
+            failed.append(rec_path)
+    if failed:
+        names = ", ".join(str(p) for p in failed)
+        print(
+            f"coupled-ik solve: {len(outputs) - len(failed)} of {len(outputs)} recordings "
+            f"solved; not solved: {names}",
+            file=sys.stderr,
         )
-        write_table(out_path, cols, inputs=[rec_path])
-        print(f"{rec_path} -> {out_path} ({pipeline.solver.name} solver)")
-        print("  " + summary.format().replace("\n", "\n  "))
-        sys.stdout.flush()
+        return 2
     return 0
+
+
+def _solve_one(args, pipeline, rec_path: Path, out_path: Path, progress) -> None:
+    from coupled_ik.recordings import read_recording, write_table
+
+    rec = read_recording(rec_path)
+    if args.track_alignment or args.track_rate is not None:
+        pipeline.alignment_tracker = pipeline._make_tracker(
+            common.make_tracker(args, pipeline.T_palm_glove, _frame_rate(rec))
+        )
+    cols, summary = pipeline.solve_recording(
+        rec,
+        progress=progress,
+        on_invalid=args.on_invalid,
+        label=rec_path.name,
+        jobs=args.jobs,
+    )
+    write_table(out_path, cols, inputs=[rec_path])
+    print(f"{rec_path} -> {out_path} ({pipeline.solver.name} solver)")
+    print("  " + summary.format().replace("\n", "\n  "))
+    sys.stdout.flush()

@@ -10,8 +10,8 @@ newest), the older ones are skipped (counted) and the newest is solved, so the l
 bounded and a short hiccup (the OS scheduling another process) costs no sample;
 ``--max-lag 0`` always solves the newest, ``--every-frame`` every sample (a backlog then
 grows when the solver is slower than the glove). An invalid sample (out of the calibrated range,
-NaN, stale vendor data) is not solved: the last posture is sent again with
-``"valid": false``, so clients see that the stream is alive.
+NaN, a glove angle outside the glove's joint limits, stale vendor data) is not solved: the last
+posture is sent again with ``"valid": false``, so clients see that the stream is alive.
 
 Datagram ``quality`` keys: ``converged`` (bool), ``iterations``, ``tip_position_error_m``
 ({digit: m}), ``latency_s`` (from the sample's arrival on the host to the solve's end) and
@@ -384,7 +384,7 @@ def run(args: argparse.Namespace) -> int:
     )  # fmt: skip
     # refuses to start over an unfinished stream's journal
     journal = None if output is None else StreamJournal(output)
-    ls = LiveSolver(pipeline, live.SampleConverter(sensors), journal=journal)
+    ls = LiveSolver(pipeline, live.SampleConverter(sensors, glove.joint_limits()), journal=journal)
     if journal is None:
         code, failure = _stream(args, output, udp, source, ls)
     else:

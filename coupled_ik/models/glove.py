@@ -782,6 +782,16 @@ class GloveModel:
                 log.info("glove %s chain is not planar (%s): numerical follow only", d, exc)
                 self._planar[d] = None
 
+    def joint_limits(self) -> dict[str, tuple[float, float]]:
+        """The joint limits (rad) by glove joint name, for the joints that have finite ones
+        (a continuous joint or a URDF without limits has none). A reading outside them is
+        not one the exoskeleton can take: the pipeline flags its frame invalid."""
+        return {
+            name: (float(lo), float(hi))
+            for name, lo, hi in zip(self.joint_names, self.lower, self.upper)
+            if math.isfinite(lo) and math.isfinite(hi) and lo < hi
+        }
+
     def _guess_side(self) -> str | None:
         if "thumb" not in self.digits or "little" not in self.digits:
             return None

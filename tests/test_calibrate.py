@@ -27,10 +27,12 @@ from coupled_ik.calibration.hand import (
     UnidentifiedScaleWarning,
     digit_fingertip_frames,
     fit_hand_from_recording,
+    fit_hand_scales,
 )
 from coupled_ik.calibration.poses import poses_from_recording
 from coupled_ik.calibration.sensors import JointMap, SensorCalibration, calibrate_sensors
 from coupled_ik.cli import main
+from coupled_ik.errors import CalibrationError
 from coupled_ik.ik.regression import RegressionCalibration
 from coupled_ik.models.glove import GloveModel, default_alignment
 from coupled_ik.models.hand import HandModel, HandProfile
@@ -92,14 +94,46 @@ def test_hand_scale_factors_recovered_from_free_motion(glove):
     with warnings.catch_warnings():
         warnings.simplefilter("error", UnidentifiedScaleWarning)
         result = fit_hand_from_recording(as_recording(cols), glove, T, HandProfile.default())
-    errors = {d: result.factors[d] - truth[d] for d in DIGITS}
-    assert max(abs(e) for e in errors.values()) < 0.01, errors
+    errors = {d: result.factors[d] / truth[d] - 1.0 for d in DIGITS}
+    # within 1.2 %, and not longer than the truth by more than 0.3 %: of the lengths the data
+    # cannot tell apart, the fit takes the shortest (about one posterior SD below the mode)
+    assert all(-0.012 < e < 0.003 for e in errors.values()), errors
     for e in result.estimates:
         assert e.identified and e.posterior_sd < 0.02
     for d in DIGITS:  # the fitted model reaches the tips; the published one does not
         assert result.tip_rms_m[d] < 0.0015
     assert max(result.tip_rms_base_m.values()) > 0.004
     assert "index" in result.report() and "post. SD" in result.report()
+
+
+@pytest.mark.parametrize("factor, seed", [(0.95, 9), (0.93, 5), (1.05, 9)])
+def test_the_thumb_is_not_fitted_longer_than_it_is(glove, factor, seed):
+    """The flat hold rests no thumb joint on a limit: straight frames bound its length from
+    below (a shorter thumb cannot reach them), but a thumb up to about 1 % longer folds to
+    reach every frame as well, and the prior (at 1) pulled a short thumb's fit up there. The
+    shortest consistent length is the truth (noise-free data)."""
+    hand = HandModel.from_profile(
+        defaults.scaled_digits(HandProfile.default(), {"thumb": factor}, "t")
+    )
+    motion = protocols.sizing_motion(hand, duration=8.0, rate=50.0, seed=seed)
+    rec = as_recording(synth.simulate_recording(hand, glove, default_alignment(), motion))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnidentifiedScaleWarning)
+        fit = fit_hand_from_recording(rec, glove, None, None, digits=["thumb"])
+        mode = fit_hand_from_recording(
+            rec, glove, None, None, digits=["thumb"], shortest_within=None
+        )
+    assert -0.003 < fit.factors["thumb"] / factor - 1.0 < 0.001
+    if factor < 1.0:  # the posterior mode: pulled towards the prior, 1 % too long
+        assert mode.factors["thumb"] / factor - 1.0 > 0.008
+    else:  # the prior pulls down, to the lower end: the mode is right
+        assert abs(mode.factors["thumb"] / factor - 1.0) < 0.001
+
+
+@pytest.mark.parametrize("value", [0.0, -1.0, math.inf, math.nan])
+def test_shortest_within_must_be_positive_and_finite(value):
+    with pytest.raises(CalibrationError, match="shortest_within must be > 0 and finite"):
+        fit_hand_scales({}, shortest_within=value)
 
 
 def test_a_finger_held_bent_does_not_identify_its_length(glove):

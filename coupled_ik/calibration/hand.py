@@ -777,6 +777,73 @@ def _fit_factors(
     return fit.x, vp.postures(fit.x)
 
 
+SHORTEST_WITHIN = 1.0
+"""The default of :func:`fit_hand_scales`' ``shortest_within``: the shortest digit whose data
+cost is within one chi-square unit of the fit's (a one-sided profile-likelihood bound)."""
+
+_SHORTEST_SEARCH = 0.05  # how much shorter than the fit the shortest rule looks, at most
+_SHORTEST_STEPS = 8  # bisection steps: 0.05 / 2**8, a resolution of 0.02 %
+
+
+def _shortest_consistent(
+    prob: _DigitProblem,
+    x: np.ndarray,
+    q: np.ndarray,
+    *,
+    within: float,
+    low: float,
+    robust: bool,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The shortest version of the fitted digit that the data cannot tell from the fit: its
+    factors ``x[:n_s]`` scaled by the smallest ``t <= 1`` whose data cost (the prior left out,
+    the postures solved out, the origin offset kept) is within ``within`` of the fit's.
+
+    Frames of a straight digit bound its length from below (a shorter digit cannot reach
+    them); from above, only joints resting on a limit do, because a longer digit folds to
+    reach the same tips. Where no joint rests on one (the thumb of a flat hand), digits up to
+    about 1 % longer fit exactly as well, and the prior pulls the fit into that range: for a
+    thumb shorter than the base profile, 1 % long with noise-free data, and with it twice the
+    thumb's joint error (measured in ``benchmarks/hand_origins.py``). Digits whose length is
+    bounded on both sides move by about one posterior SD.
+
+    Where even the shortest digit searched (5 % shorter) fits as well, nothing bounds the
+    length from below (no straight frame): the fit is kept, for the identifiability report.
+
+    Returns:
+        The parameters and the postures there.
+    """
+    k = prob.n_s
+    vp = _Projected(prob, q, robust)
+
+    def scaled(t: float) -> np.ndarray:
+        y = x.copy()
+        y[:k] = x[:k] * t
+        return y
+
+    def data_cost(t: float) -> float:
+        vp.q = q.copy()  # every trial from the fit's postures: the search is deterministic
+        return float(np.sum(vp.residuals(scaled(t))[: -len(prob.prior_residuals(x))] ** 2))
+
+    limit = data_cost(1.0) + within
+    t_low = max(1.0 - _SHORTEST_SEARCH, low / float(np.min(x[:k])))
+    if t_low >= 1.0:
+        return x, q
+    if data_cost(t_low) <= limit:
+        return x, q  # no lower bound either (no straight frame): the rule does not apply
+    lo, hi = t_low, 1.0  # data_cost(lo) > limit >= data_cost(hi)
+    for _ in range(_SHORTEST_STEPS):
+        mid = 0.5 * (lo + hi)
+        if data_cost(mid) <= limit:
+            hi = mid
+        else:
+            lo = mid
+    if hi == 1.0:
+        return x, q
+    y = scaled(hi)
+    vp.q = q.copy()
+    return y, vp.postures(y)
+
+
 def _factor_covariance(prob: _DigitProblem, x: np.ndarray, q: np.ndarray, robust: bool):
     """Covariance of the parameters (factors, origin offset in prior SDs): the Schur
     complement of the Gauss-Newton Hessian with the joints that rest on a bound held fixed
@@ -812,6 +879,7 @@ def fit_hand_scales(
     min_frames: int = 10,
     origin_sd_m: float | None = None,
     origin_digits: Sequence[str] = LONG_FINGERS,
+    shortest_within: float | None = SHORTEST_WITHIN,
     progress: bool = False,
 ) -> HandFitResult:
     """Fit segment-length scale factors of ``base`` (and, optionally, its digits' MCP origins)
@@ -840,6 +908,13 @@ def fit_hand_scales(
             the long fingers: free motion leaves the thumb's CMC origin partly undetermined,
             and fitting it changed the thumb's joint RMSE by -0.3 deg (origins 3 mm off) to
             +0.5 deg (origins right) in benchmarks/results/hand_origins.md.
+        shortest_within: of the digit lengths the data cannot tell apart (their data cost,
+            the prior left out, within this many chi-square units of the fit's), take the
+            shortest: all of a digit's factors scaled down together, its origin kept. Frames
+            of a straight digit bound its length from below only; where none of its joints
+            rests on a limit (the thumb of a flat hand) the prior would pull the fit up to
+            about 1 % too long, which doubles the thumb's joint error. Default
+            :data:`SHORTEST_WITHIN` (1); None keeps the posterior mode.
         progress: show a progress bar over the digits.
 
     Returns:
@@ -873,6 +948,10 @@ def fit_hand_scales(
         raise CalibrationError("prior_sd and sigma_position_m must be finite")
     if origin_sd_m is not None and not (origin_sd_m > 0 and math.isfinite(origin_sd_m)):
         raise CalibrationError(f"origin_sd_m must be > 0 and finite, or None; got {origin_sd_m!r}")
+    if shortest_within is not None and not (shortest_within > 0 and math.isfinite(shortest_within)):
+        raise CalibrationError(
+            f"shortest_within must be > 0 and finite, or None; got {shortest_within!r}"
+        )
     origin_digits = () if origin_sd_m is None else tuple(origin_digits)
     naming.check_digits(origin_digits, "digit in origin_digits")
     if not T_palm_tips:
@@ -947,6 +1026,10 @@ def fit_hand_scales(
         # stage 2: the factors by variable projection: an outer least squares over the
         # k factors whose residuals are those of the postures re-solved at each trial
         x, q = _fit_factors(prob, q1, bounds=(lo_s, hi_s), robust=robust)
+        if shortest_within is not None:
+            x, q = _shortest_consistent(
+                prob, x, q, within=float(shortest_within), low=lo_s, robust=robust
+            )
         r = prob.evaluate(x, q, jacobian=False)
         # residuals over the inlier frames (an outlier: beyond 5 sigma, counted apart)
         chi = np.sqrt(np.mean(r[:, inv_sigma > 0] ** 2, axis=1))

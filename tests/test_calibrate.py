@@ -94,10 +94,8 @@ def test_hand_scale_factors_recovered_from_free_motion(glove):
     with warnings.catch_warnings():
         warnings.simplefilter("error", UnidentifiedScaleWarning)
         result = fit_hand_from_recording(as_recording(cols), glove, T, HandProfile.default())
-    errors = {d: result.factors[d] / truth[d] - 1.0 for d in DIGITS}
-    # within 1.2 %, and not longer than the truth by more than 0.3 %: of the lengths the data
-    # cannot tell apart, the fit takes the shortest (about one posterior SD below the mode)
-    assert all(-0.012 < e < 0.003 for e in errors.values()), errors
+    errors = {d: result.factors[d] - truth[d] for d in DIGITS}
+    assert max(abs(e) for e in errors.values()) < 0.01, errors
     for e in result.estimates:
         assert e.identified and e.posterior_sd < 0.02
     for d in DIGITS:  # the fitted model reaches the tips; the published one does not

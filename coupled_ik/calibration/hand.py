@@ -63,6 +63,19 @@ local: a factor held up from one side only (a finger too short to reach a bent p
 without hitting a limit, while longer fingers all reach it) sits on that boundary and is
 reported with the boundary's small SD, although the other side is not constrained.
 
+One-sided lengths: a straight digit bounds its length from below (a shorter digit cannot reach
+its tip), but from above only where its joints rest on a limit (a longer digit folds to reach
+the same tip). The thumb of a flat hand rests none on a limit (its MCP and IP can hyperextend),
+so thumbs up to about 1 % longer fit every frame as well, and the prior, centred on the base
+profile, pulled the fit of a thumb shorter than the base up there (noise-free data: 1.15 % too
+long, and with it twice the thumb's joint error: a straight thumb folded by the square root of
+the excess). So for a digit that no frame holds straight on its limits, of the lengths the
+data cannot tell from the fit (data cost within ``shortest_within`` chi-square units, default
+1) the fit takes the shortest, all of its factors scaled together; noise-free thumbs then
+come out 0.2 % short. Digits held straight on their limits keep the posterior mode: there the
+rule would only move the length down by about one posterior SD, which made the long fingers'
+joint RMSE 0.1 deg worse with their origins fitted (``benchmarks/hand_origins.py``).
+
 Without ``origin_sd_m`` the MCP origins (the palm) are kept from the base profile (sized with
 the hand breadth or HMCT). The alignment must be known (``coupled-ik calibrate alignment``);
 an alignment error is partly absorbed by the factors (and by fitted origins).
@@ -777,6 +790,14 @@ def _fit_factors(
     return fit.x, vp.postures(fit.x)
 
 
+def _held_straight(prob: _DigitProblem, q: np.ndarray) -> bool:
+    """Whether some fitted posture rests all three flexion joints on their lower limits: a
+    straight digit that no longer digit can fold onto (no joint can bend backwards), which
+    bounds the length from above too (the long fingers of a flat hand; not the thumb, whose
+    MCP and IP can hyperextend)."""
+    return bool(np.any(np.all(q[:, 1:] <= prob.lo[1:] + 1e-6, axis=1)))
+
+
 SHORTEST_WITHIN = 1.0
 """The default of :func:`fit_hand_scales`' ``shortest_within``: the shortest digit whose data
 cost is within one chi-square unit of the fit's (a one-sided profile-likelihood bound)."""
@@ -803,8 +824,10 @@ def _shortest_consistent(
     reach the same tips. Where no joint rests on one (the thumb of a flat hand), digits up to
     about 1 % longer fit exactly as well, and the prior pulls the fit into that range: for a
     thumb shorter than the base profile, 1 % long with noise-free data, and with it twice the
-    thumb's joint error (measured in ``benchmarks/hand_origins.py``). Digits whose length is
-    bounded on both sides move by about one posterior SD.
+    thumb's joint error (measured in ``benchmarks/hand_origins.py``). Only for digits that no
+    fitted posture holds straight on its limits (:func:`_held_straight`): a length bounded on
+    both sides would move by about one posterior SD, which made the long fingers' joint RMSE
+    0.1 deg worse with their origins fitted.
 
     Where even the shortest digit searched (5 % shorter) fits as well, nothing bounds the
     length from below (no straight frame): the fit is kept, for the identifiability report.
@@ -908,13 +931,13 @@ def fit_hand_scales(
             the long fingers: free motion leaves the thumb's CMC origin partly undetermined,
             and fitting it changed the thumb's joint RMSE by -0.3 deg (origins 3 mm off) to
             +0.5 deg (origins right) in benchmarks/results/hand_origins.md.
-        shortest_within: of the digit lengths the data cannot tell apart (their data cost,
-            the prior left out, within this many chi-square units of the fit's), take the
-            shortest: all of a digit's factors scaled down together, its origin kept. Frames
-            of a straight digit bound its length from below only; where none of its joints
-            rests on a limit (the thumb of a flat hand) the prior would pull the fit up to
-            about 1 % too long, which doubles the thumb's joint error. Default
-            :data:`SHORTEST_WITHIN` (1); None keeps the posterior mode.
+        shortest_within: for a digit that no frame holds straight on its limits (the thumb
+            of a flat hand), of the lengths the data cannot tell apart (their data cost, the
+            prior left out, within this many chi-square units of the fit's) take the
+            shortest: all of its factors scaled down together, its origin kept. Straight
+            frames bound such a digit's length from below only, and the prior would pull
+            the fit up to about 1 % too long, which doubles the thumb's joint error.
+            Default :data:`SHORTEST_WITHIN` (1); None keeps the posterior mode.
         progress: show a progress bar over the digits.
 
     Returns:
@@ -1026,7 +1049,7 @@ def fit_hand_scales(
         # stage 2: the factors by variable projection: an outer least squares over the
         # k factors whose residuals are those of the postures re-solved at each trial
         x, q = _fit_factors(prob, q1, bounds=(lo_s, hi_s), robust=robust)
-        if shortest_within is not None:
+        if shortest_within is not None and not _held_straight(prob, q):
             x, q = _shortest_consistent(
                 prob, x, q, within=float(shortest_within), low=lo_s, robust=robust
             )

@@ -122,6 +122,9 @@ def test_the_thumb_is_not_fitted_longer_than_it_is(glove, factor, seed):
             rec, glove, None, None, digits=["thumb"], shortest_within=None
         )
     assert -0.003 < fit.factors["thumb"] / factor - 1.0 < 0.001
+    assert fit.shortened["thumb"] == pytest.approx(fit.factors["thumb"] / mode.factors["thumb"])
+    assert "shortest length the data allow" in fit.report() and not mode.shortened
+    assert "shortened_from_mode" in fit.to_dict()
     if factor < 1.0:  # the posterior mode: pulled towards the prior, 1 % too long
         assert mode.factors["thumb"] / factor - 1.0 > 0.008
     else:  # the prior pulls down, to the lower end: the mode is right

@@ -29,7 +29,7 @@ free motion determines it to about a millimetre; along the finger (z) it trades 
 finger's length (a straight finger's tip sits at their sum), so about half the prior's SD is
 left there and the fit says so. Measured in ``benchmarks/hand_origins.py`` (8 simulated
 hands): with the base profile's origins 3 mm off per axis, the long fingers' joint RMSE is
-2.6-3.7 deg with the origins fitted, 5.3-8.7 with the factors alone and 2.0-3.4 with the
+2.6-3.7 deg with the origins fitted, 5.3-8.9 with the factors alone and 2.0-3.4 with the
 true model; with the origins right, fitting them costs 0.3-0.8 deg. That cost comes with
 the glove's sensor noise: on the default hand, noise-free glove angles give fitted offsets
 below 0.7 mm, 0.3 deg of noise moves them by about 1 mm dorsally and 1.5 mm proximally (the
@@ -310,6 +310,9 @@ class HandFitResult:
         sigma_position_m: the position sigma the fit used.
         origins: one :class:`OriginEstimate` per digit when the origins were fitted, else
             empty.
+        shortened: per digit that the shortest-length rule moved (``shortest_within`` of
+            :func:`fit_hand_scales`), the scale applied to its factors at the posterior
+            mode (below 1).
     """
 
     profile: HandProfile
@@ -325,6 +328,7 @@ class HandFitResult:
     outlier_frames: dict[str, int]
     sigma_position_m: float
     origins: tuple[OriginEstimate, ...] = ()
+    shortened: dict[str, float] = dataclasses.field(default_factory=dict)
 
     @property
     def factors(self) -> dict[str, float]:
@@ -402,6 +406,13 @@ class HandFitResult:
                     "glove alignment, the glove sitting that much the other way: coupled-ik "
                     "calibrate alignment)"
                 )
+        if self.shortened:
+            moved = ", ".join(f"{d} {100 * (t - 1):+.1f} %" for d, t in self.shortened.items())
+            lines.append(
+                f"shortest length the data allow, from the posterior mode: {moved} (no frame "
+                "holds the digit straight on its limits, so they bound its length from below "
+                "only)"
+            )
         if self.mode == "segment":
             lines.append(f"largest correlation within a digit: {self.max_abs_correlation():.2f}")
         if self.unidentified:
@@ -434,6 +445,11 @@ class HandFitResult:
                     }
                 }
                 if self.origins
+                else {}
+            ),
+            **(
+                {"shortened_from_mode": {d: float(t) for d, t in self.shortened.items()}}
+                if self.shortened
                 else {}
             ),
             "tip_rms_m": {d: float(v) for d, v in self.tip_rms_m.items()},
@@ -929,8 +945,8 @@ def fit_hand_scales(
             :data:`ORIGIN_BOUND_SDS` SDs; None keeps every origin (the default).
         origin_digits: the digits whose origins are fitted (with ``origin_sd_m``); default
             the long fingers: free motion leaves the thumb's CMC origin partly undetermined,
-            and fitting it changed the thumb's joint RMSE by -0.3 deg (origins 3 mm off) to
-            +0.5 deg (origins right) in benchmarks/results/hand_origins.md.
+            and fitting it changed the thumb's joint RMSE by -0.7 deg (origins 3 mm off) to
+            +0.3 deg (origins right) in benchmarks/results/hand_origins.md.
         shortest_within: for a digit that no frame holds straight on its limits (the thumb
             of a flat hand), of the lengths the data cannot tell apart (their data cost, the
             prior left out, within this many chi-square units of the fit's) take the
@@ -1007,6 +1023,7 @@ def fit_hand_scales(
     offsets: dict[str, np.ndarray] = {}  # the fitted origin offsets (palm frame, m)
     covs: dict[str, np.ndarray] = {}
     tip_rms, tip_max, flex_rms, base_rms, frames, outliers = {}, {}, {}, {}, {}, {}
+    shortened: dict[str, float] = {}
     for d in iterator:
         T = np.asarray(T_palm_tips[d], dtype=float)
         if T.ndim != 3 or T.shape[1:] != (4, 4):
@@ -1050,9 +1067,12 @@ def fit_hand_scales(
         # k factors whose residuals are those of the postures re-solved at each trial
         x, q = _fit_factors(prob, q1, bounds=(lo_s, hi_s), robust=robust)
         if shortest_within is not None and not _held_straight(prob, q):
+            mode_x = x
             x, q = _shortest_consistent(
                 prob, x, q, within=float(shortest_within), low=lo_s, robust=robust
             )
+            if x is not mode_x:
+                shortened[d] = float(x[0] / mode_x[0])
         r = prob.evaluate(x, q, jacobian=False)
         # residuals over the inlier frames (an outlier: beyond 5 sigma, counted apart)
         chi = np.sqrt(np.mean(r[:, inv_sigma > 0] ** 2, axis=1))
@@ -1128,6 +1148,7 @@ def fit_hand_scales(
         outlier_frames=outliers,
         sigma_position_m=float(sigma_position_m),
         origins=tuple(origins),
+        shortened=shortened,
     )
     bad = [
         f"{e.name} (posterior SD {e.posterior_sd:.3f} vs prior {e.prior_sd:.3f}"

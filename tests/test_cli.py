@@ -87,13 +87,19 @@ def test_glove_angles_the_glove_cannot_take_are_flagged_and_counted(recording, t
     assert np.isnan(res["index_middle_joint"][3]) and np.isnan(res["thumb_distal_joint"][8])
 
 
-def test_a_bad_recording_among_several_is_skipped_and_fails_the_run(recording, tmp_path, capsys):
+def _two_parts(recording, folder) -> list[str]:
+    """The first two 40-frame parts of ``recording``, as files part0.csv and part1.csv."""
     rec = read_table(recording)
     paths = []
     for i in range(2):
-        p = tmp_path / f"part{i}.csv"
+        p = folder / f"part{i}.csv"
         write_table(p, {k: rec[k][i * 40 : (i + 1) * 40] for k in rec.names})
         paths.append(str(p))
+    return paths
+
+
+def test_a_bad_recording_among_several_is_skipped_and_fails_the_run(recording, tmp_path, capsys):
+    paths = _two_parts(recording, tmp_path)
     ragged = tmp_path / "ragged.csv"
     lines = (tmp_path / "part0.csv").read_text().splitlines()
     lines[4] += ",0.5"
@@ -114,12 +120,7 @@ def test_a_bad_recording_among_several_is_skipped_and_fails_the_run(recording, t
 
 
 def test_several_inputs_write_one_output_each(recording, tmp_path):
-    rec = read_table(recording)
-    paths = []
-    for i in range(2):
-        p = tmp_path / f"part{i}.csv"
-        write_table(p, {k: rec[k][i * 40 : (i + 1) * 40] for k in rec.names})
-        paths.append(str(p))
+    paths = _two_parts(recording, tmp_path)
     outdir = tmp_path / "solved"
     assert main(["solve", *paths, "-o", str(outdir), "--no-progress"]) == 0
     assert sorted(p.name for p in outdir.iterdir()) == ["part0_solved.csv", "part1_solved.csv"]

@@ -835,18 +835,11 @@ def _shortest_consistent(
     factors ``x[:n_s]`` scaled by the smallest ``t <= 1`` whose data cost (the prior left out,
     the postures solved out, the origin offset kept) is within ``within`` of the fit's.
 
-    Frames of a straight digit bound its length from below (a shorter digit cannot reach
-    them); from above, only joints resting on a limit do, because a longer digit folds to
-    reach the same tips. Where no joint rests on one (the thumb of a flat hand), digits up to
-    about 1 % longer fit exactly as well, and the prior pulls the fit into that range: for a
-    thumb shorter than the base profile, 1 % long with noise-free data, and with it twice the
-    thumb's joint error (measured in ``benchmarks/hand_origins.py``). Only for digits that no
-    fitted posture holds straight on its limits (:func:`_held_straight`): a length bounded on
-    both sides would move by about one posterior SD, which made the long fingers' joint RMSE
-    0.1 deg worse with their origins fitted.
-
-    Where even the shortest digit searched (5 % shorter) fits as well, nothing bounds the
-    length from below (no straight frame): the fit is kept, for the identifiability report.
+    For digits that no fitted posture holds straight on its limits (:func:`_held_straight`),
+    whose length the data bound from below only (see "One-sided lengths" in the module
+    docstring). Where even the shortest digit searched (5 % shorter) fits as well, nothing
+    bounds the length from below (no straight frame): the fit is kept, for the
+    identifiability report.
 
     Returns:
         The parameters and the postures there.

@@ -12,6 +12,9 @@ sensor noise 0.3 deg; the alignment known), fitted as
 
 - ``base``: no fit (the default profile);
 - ``scales``: the scale factors alone (the default);
+- ``scales, posterior mode``: the same without the shortest-length rule (``shortest_within``
+  None): a digit that no frame holds straight on its limits (the thumb) keeps the posterior
+  mode, which the prior pulls towards the base profile's length;
 - ``scales+origins``: with the long fingers' origins (``--fit-origins``, prior SD 5 mm);
 - ``scales+origins, thumb too``: with the thumb's CMC origin as well;
 - ``true``: the true profile (what the solver does with a perfect model).
@@ -57,7 +60,14 @@ SIZES = {
     "full": {"seeds": list(range(1, 9)), "origin_sd_mm": [0.0, 3.0], "test_s": 4.0},
     "quick": {"seeds": [1], "origin_sd_mm": [3.0], "test_s": 1.5},
 }
-METHODS = ("base", "scales", "scales+origins", "scales+origins, thumb too", "true")
+METHODS = (
+    "base",
+    "scales",
+    "scales, posterior mode",
+    "scales+origins",
+    "scales+origins, thumb too",
+    "true",
+)
 
 
 def true_profile(base: HandProfile, origin_sd_m: float, seed: int) -> HandProfile:
@@ -105,6 +115,7 @@ def experiment(origin_sd_mm: float, seed: int, test_s: float) -> dict:
     fits = {"base": (base, 0.0), "true": (truth, 0.0)}
     options = {
         "scales": {},
+        "scales, posterior mode": {"shortest_within": None},
         "scales+origins": {"origin_sd_m": ORIGIN_PRIOR_SD_M},
         "scales+origins, thumb too": {"origin_sd_m": ORIGIN_PRIOR_SD_M, "origin_digits": DIGITS},
     }

@@ -201,6 +201,23 @@ def test_from_urdf_equals_generated(tmp_path, right_glove):
         np.testing.assert_allclose(a[d], b[d], atol=1e-12)
 
 
+def test_joint_limits_are_the_urdfs_finite_ones(tmp_path, right_glove):
+    limits = right_glove.joint_limits()
+    assert list(limits) == list(right_glove.joint_names)
+    assert limits["index_f_joint"] == pytest.approx((0.0, math.radians(175.0)))
+    # a joint whose URDF gives no range (both limits 0, which PlaCo reads as unlimited too)
+    # is left out: nothing flags its readings
+    tree = etree.fromstring(right_glove.urdf.encode())
+    limit = tree.find("joint[@name='index_t_joint']/limit")
+    limit.set("lower", "0")
+    limit.set("upper", "0")
+    path = tmp_path / "unlimited_t.urdf"
+    path.write_bytes(etree.tostring(tree))
+    loaded = GloveModel.from_urdf(path).joint_limits()
+    assert "index_t_joint" not in loaded and loaded["index_f_joint"] == limits["index_f_joint"]
+    assert len(loaded) == len(limits) - 1
+
+
 def test_from_urdf_missing_tip_link_is_listed(tmp_path, right_glove):
     path = tmp_path / "no_indextip.urdf"
     path.write_text(_drop(right_glove.urdf, {"indextip"}))

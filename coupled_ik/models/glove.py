@@ -783,9 +783,9 @@ class GloveModel:
                 self._planar[d] = None
 
     def joint_limits(self) -> dict[str, tuple[float, float]]:
-        """The joint limits (rad) by glove joint name, for the joints that have finite ones
-        (a continuous joint or a URDF without limits has none). A reading outside them is
-        not one the exoskeleton can take: the pipeline flags its frame invalid."""
+        """The joint limits (rad) by glove joint name, for the joints that have a finite range
+        (a URDF joint with both limits 0 has none). A reading outside them is not one the
+        exoskeleton can take: the pipeline flags its frame invalid."""
         return {
             name: (float(lo), float(hi))
             for name, lo, hi in zip(self.joint_names, self.lower, self.upper)

@@ -562,6 +562,14 @@ def test_bad_input_exits_2_and_writes_nothing(name, tmp_path, capsys):
             "unknown digit in --fit-origins 'pinky'",
         ),
         (
+            ["hand", "--from-recording", str(EXAMPLES / "sizing.csv"), "--shortest-within", "x"],
+            "--shortest-within: expected a number or none, got 'x'",
+        ),
+        (
+            ["hand", "--from-recording", str(EXAMPLES / "sizing.csv"), "--shortest-within", "0"],
+            "--shortest-within must be > 0",
+        ),
+        (
             ["hand", "--from-recording", str(EXAMPLES / "sizing.csv"), "--digits", "index"]
             + ["--fit-origins", "ring"],
             "--fit-origins ring: not among --digits index",
@@ -692,6 +700,13 @@ def test_committed_examples_calibrate_and_recover_their_truths(tmp_path, capsys)
     for d, f in defaults.EXAMPLE_HAND_FACTORS.items():
         ratio = fitted_hand.digits[d].proximal / base.digits[d].proximal
         assert abs(ratio - f) < 0.01, (d, ratio, f)
+    # the thumb got the shortest length the data allow; --shortest-within none keeps the mode
+    assert "shortest length the data allow, from the posterior mode: thumb" in text
+    args = ["calibrate", "hand", "--from-recording", str(e / "sizing.csv"), "--digits", "thumb"]
+    assert main([*args, "--shortest-within", "none", "-o", str(out / "mode")]) == 0
+    assert "shortest length" not in capsys.readouterr().out
+    mode = HandProfile.load(out / "mode" / "hand.yaml").digits["thumb"].proximal
+    assert mode > fitted_hand.digits["thumb"].proximal
 
     args = ["calibrate", "regression", "--flat", str(e / "flat.csv"), "--fist", str(e / "fist.csv")]
     assert main([*args, "-o", str(out)]) == 0

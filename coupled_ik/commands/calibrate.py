@@ -224,6 +224,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="largest RMS fingertip residual of a digit accepted, mm (default 3)",
     )
     fit.add_argument(
+        "--shortest-within",
+        default=None,
+        metavar="CHI2|none",
+        help="for a digit that no frame holds straight on its limits (the thumb of a flat "
+        "hand), the shortest length whose data cost is within CHI2 of the fit's (default 1); "
+        "none keeps the posterior mode (see calibration/README.md)",
+    )
+    fit.add_argument(
         "--require-identified",
         action="store_true",
         help="a scale factor the data do not identify makes the fit unusable (default: a "
@@ -556,6 +564,15 @@ def _hand(args: argparse.Namespace) -> int:
             )
     if args.max_frames < 10:
         raise CoupledIKError("--max-frames must be >= 10")
+    shortest = {} if args.shortest_within is None else {"shortest_within": None}
+    if args.shortest_within is not None and args.shortest_within.strip().lower() != "none":
+        try:
+            value = float(args.shortest_within)
+        except ValueError:
+            raise CoupledIKError(
+                f"--shortest-within: expected a number or none, got {args.shortest_within!r}"
+            ) from None
+        shortest = {"shortest_within": _positive(value, "--shortest-within")}
     glove = common.load_glove(args, base.side)
     T = common.load_alignment(args, base.side)
     sensors = common.load_sensors(args.sensors)
@@ -574,6 +591,7 @@ def _hand(args: argparse.Namespace) -> int:
             origin_sd_m=origin_sd,
             origin_digits=args.fit_origins or LONG_FINGERS,
             progress=True,
+            **shortest,
         )
     print(f"hand size fitted to {args.from_recording} (prior: {origin}, {base.side} hand):")
     print(result.report())

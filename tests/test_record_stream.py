@@ -453,8 +453,8 @@ def test_stream_replay_matches_solve(tmp_path):
     assert len(got) == len(ref) == len(rec)
     np.testing.assert_array_equal(got["valid"], ref["valid"])
     assert ref["valid"][7] == 0
-    for out in (r.stdout, expected.stdout):
-        assert "glove angle outside the glove's joint limits: 1" in out
+    for summary in (r.stdout, expected.stdout):
+        assert "glove angle outside the glove's joint limits: 1" in summary
     ok = ref["valid"] == 1
     assert ok.sum() > 0.9 * len(rec)
     for name in HAND_JOINT_NAMES:

@@ -564,15 +564,12 @@ def _hand(args: argparse.Namespace) -> int:
             )
     if args.max_frames < 10:
         raise CoupledIKError("--max-frames must be >= 10")
-    shortest = {} if args.shortest_within is None else {"shortest_within": None}
-    if args.shortest_within is not None and args.shortest_within.strip().lower() != "none":
-        try:
-            value = float(args.shortest_within)
-        except ValueError:
-            raise CoupledIKError(
-                f"--shortest-within: expected a number or none, got {args.shortest_within!r}"
-            ) from None
-        shortest = {"shortest_within": _positive(value, "--shortest-within")}
+    shortest = {}
+    if args.shortest_within is not None:
+        value = common.number_or_none(args.shortest_within, "--shortest-within")
+        shortest["shortest_within"] = (
+            None if value is None else _positive(value, "--shortest-within")
+        )
     glove = common.load_glove(args, base.side)
     T = common.load_alignment(args, base.side)
     sensors = common.load_sensors(args.sensors)

@@ -212,15 +212,7 @@ def make_solver(args: argparse.Namespace, hand, name: str | None = None):
             kw["sigma_orientation_deg"] = args.sigma_orientation_deg
         huber = getattr(args, "position_huber", None)
         if huber is not None:
-            if huber.strip().lower() == "none":
-                kw["position_huber"] = None
-            else:
-                try:
-                    kw["position_huber"] = float(huber)
-                except ValueError:
-                    raise CoupledIKError(
-                        f"--position-huber: expected a number or none, got {huber!r}"
-                    ) from None
+            kw["position_huber"] = number_or_none(huber, "--position-huber")
         if getattr(args, "no_motion_prior", False):
             if getattr(args, "sigma_motion_deg", None) is not None:
                 raise CoupledIKError("--sigma-motion-deg and --no-motion-prior exclude each other")
@@ -242,6 +234,17 @@ def make_solver(args: argparse.Namespace, hand, name: str | None = None):
             )
         return RegressionSolver.load(hand, args.regression)
     raise CoupledIKError(f"unknown solver {name!r}; valid: {', '.join(SOLVERS)}")
+
+
+def number_or_none(text: str, option: str) -> float | None:
+    """An option's value that is a number or ``none`` (None); else a CoupledIKError naming
+    the option."""
+    if text.strip().lower() == "none":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise CoupledIKError(f"{option}: expected a number or none, got {text!r}") from None
 
 
 def load_sensors(path: Path | None):

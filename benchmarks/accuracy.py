@@ -89,7 +89,13 @@ Protocol
    along it freely (the thumb most: its MCP lower limit is below 0); the prior towards the
    previous frame holds it, and costs a lag on fast motion and a bias on exact targets. The
    default is the least all-joint RMSE averaged over the plausible noise range (0.25-1 deg).
-8. **Target** (issue 5): DIP RMSE of ``coupled`` at least 30 % below ``dls`` at realistic
+8. **Orientation sweep**: CoupledSolver (default coupling and temporal prior) with
+   ``sigma_orientation_deg`` in :data:`ORIENTATION_SIGMAS_DEG`, the uncertainty of each
+   fingertip's rotation about its flexion axis, at every noise level; the same rule as the
+   motion sweep. This session's only error is sensor noise (exact hand model and alignment),
+   so the sweep says what the orientation is worth against noise, not against model errors:
+   the study replica is the check for those.
+9. **Target** (issue 5): DIP RMSE of ``coupled`` at least 30 % below ``dls`` at realistic
    noise, PIP and MCP RMSE no worse; the report states whether it is met.
 """
 
@@ -117,7 +123,10 @@ from benchmarks.peers.kdl import KDLPeer, kdl_available  # noqa: E402
 from coupled_ik import synth  # noqa: E402
 from coupled_ik.compare import JOINT_TYPES, RunResult, Scenario, compare, joint_type  # noqa: E402
 from coupled_ik.ik import AnalyticFingerSolver, CoupledSolver, Coupling, DLSSolver  # noqa: E402
-from coupled_ik.ik.coupled import DEFAULT_SIGMA_MOTION_DEG  # noqa: E402
+from coupled_ik.ik.coupled import (  # noqa: E402
+    DEFAULT_SIGMA_MOTION_DEG,
+    DEFAULT_SIGMA_ORIENTATION_DEG,
+)
 from coupled_ik.ik.regression import (  # noqa: E402
     RegressionCalibration,
     RegressionSolver,
@@ -151,6 +160,9 @@ ROBUST_SWEEP: tuple[tuple[str, float, float], ...] = (
 MOTION_SIGMAS_DEG: tuple[float | None, ...] = (None, 3.0, 5.0, 7.0, 10.0, 15.0, 20.0)
 """Temporal priors of the motion sweep (``sigma_motion_deg``, deg per frame); None: off."""
 
+ORIENTATION_SIGMAS_DEG: tuple[float, ...] = (1.5, 2.0, 3.0, 4.0, 6.0)
+"""Fingertip orientation uncertainties of the orientation sweep (``sigma_orientation_deg``)."""
+
 MAIN_COUPLINGS = {
     "coupled_gaussian": Coupling(ratio=2 / 3, sigma_deg=30.0, robust=None),
     "coupled_cauchy": Coupling(ratio=2 / 3, sigma_deg=10.0, robust="cauchy", scale=0.5),
@@ -170,6 +182,7 @@ SIZES = {
         "sigmas": SIGMAS_DEG,
         "robust": ROBUST_SWEEP,
         "motion_sigmas": MOTION_SIGMAS_DEG,
+        "orientation_sigmas": ORIENTATION_SIGMAS_DEG,
     },
     "quick": {
         "grasps": 1,
@@ -181,6 +194,7 @@ SIZES = {
         "sigmas": (5.0, 20.0, 30.0, 80.0, None),
         "robust": (("cauchy", 20.0, 1.0), ("huber", 20.0, 1.0)),
         "motion_sigmas": (None, 3.0, 10.0),
+        "orientation_sigmas": (2.0, 3.0),
     },
 }
 
@@ -523,17 +537,31 @@ def motion_label(sigma: float | None) -> str:
     return f"motion {sigma_label(sigma)}"
 
 
-def run_motion_sweep(rig, session, scenarios, size, bar) -> list[dict]:
-    """Motion-prior sweep rows (per ``sigma_motion_deg`` and noise level, whole session),
+def orientation_label(sigma: float) -> str:
+    """The orientation sweep's name of a ``sigma_orientation_deg``: ``orientation 3``."""
+    return f"orientation {sigma:g}"
+
+
+PRIOR_SWEEPS = {
+    "motion": ("motion_sigmas", "sigma_motion_deg", motion_label),
+    "orientation": ("orientation_sigmas", "sigma_orientation_deg", orientation_label),
+}
+"""One-factor sweeps of a CoupledSolver argument (default coupling, every other argument at its
+default): name -> (the size's key of the values, the argument, the rows' label of a value)."""
+
+
+def run_prior_sweep(rig, session, scenarios, size, bar, sweep: str = "motion") -> list[dict]:
+    """Rows of a :data:`PRIOR_SWEEPS` sweep (per value and noise level, whole session),
     CoupledSolver with its default coupling, on the main tables' frames."""
+    values_key, arg, label = PRIOR_SWEEPS[sweep]
     hand = rig.hand
     mask = class_masks(hand, session, size["step"])["all"]
     rows = []
     for noise, sc in scenarios.items():
-        for sigma in size["motion_sigmas"]:
-            name = motion_label(sigma)
+        for sigma in size[values_key]:
+            name = label(sigma)
             bar.set_postfix_str(f"{name}, noise {noise:g} deg")
-            variant = {name: lambda h, s=sigma: CoupledSolver(h, sigma_motion_deg=s)}
+            variant = {name: lambda h, s=sigma: CoupledSolver(h, **{arg: s})}
             table = compare(hand, variant, [sc])
             res = table.results[(name, sc.name)]
             tips = tip_distances(hand, res.q, sc.q_true)
@@ -542,7 +570,7 @@ def run_motion_sweep(rig, session, scenarios, size, bar) -> list[dict]:
             rows.append(
                 {
                     "variant": name,
-                    "sigma_motion_deg": sigma,
+                    arg: sigma,
                     "noise_deg": noise,
                     "iterations_mean": float(res.iterations[ok].mean()) if ok.any() else math.nan,
                     "throughput_fps": table.rows[0]["throughput_fps"],
@@ -553,9 +581,14 @@ def run_motion_sweep(rig, session, scenarios, size, bar) -> list[dict]:
     return rows
 
 
+def run_motion_sweep(rig, session, scenarios, size, bar) -> list[dict]:
+    """The temporal prior's sweep (``sigma_motion_deg``): :func:`run_prior_sweep`."""
+    return run_prior_sweep(rig, session, scenarios, size, bar, "motion")
+
+
 def choose_motion(rows: list[dict], lo: float, hi: float) -> dict | None:
-    """The motion sweep's rule: the least all-joint RMSE (every joint of every digit, the
-    whole session) averaged over the noise levels in [lo, hi] (deg)."""
+    """The rule of the motion and orientation sweeps: the least all-joint RMSE (every joint of
+    every digit, the whole session) averaged over the noise levels in [lo, hi] (deg)."""
     noises = sorted({r["noise_deg"] for r in rows if lo <= r["noise_deg"] <= hi})
     if not noises:
         return None
@@ -780,8 +813,45 @@ def _variant_by_noise_table(rows: list[dict], first: str, prefix: str, cell) -> 
     return _table([first] + [f"noise {n:g} deg" for n in noises], out)
 
 
+def _prior_sweep_section(w, rows, title, intro, first, prefix, realistic, chosen) -> None:
+    """The report's section of a :data:`PRIOR_SWEEPS` sweep: all-joint RMSE and QP steps by
+    noise level, per joint type at realistic noise, and the rule's note."""
+    w(f"\n## {title}\n\n")
+    w(
+        f"{intro} All-joint RMSE (deg, every joint of every digit over the whole session) by "
+        "noise level, and the mean QP steps per frame:\n\n"
+    )
+    w(
+        _variant_by_noise_table(
+            rows,
+            first,
+            prefix,
+            lambda rr: f"{_f(rr[0]['rmse_all_deg'])} ({rr[0]['iterations_mean']:.1f})",
+        )
+    )
+    w(f"\nPer joint type at realistic noise ({realistic:g} deg):\n\n")
+    table = [
+        [r["variant"].removeprefix(prefix)]
+        + [_f(r[f"rmse_{t}_deg"]) for t in HEADLINE_TYPES]
+        + [_f(r["tip_error_mean_mm"])]
+        for r in rows
+        if r["noise_deg"] == realistic
+    ]
+    w(_table([first] + [TYPE_LABELS[t] for t in HEADLINE_TYPES] + ["tip mm"], table))
+    if chosen:
+        w(f"\n{chosen['note']}\n")
+
+
 def write_report(
-    path: Path, meta: dict, main_rows, class_rows, sweep, choice, target, motion_rows=()
+    path: Path,
+    meta: dict,
+    main_rows,
+    class_rows,
+    sweep,
+    choice,
+    target,
+    motion_rows=(),
+    orientation_rows=(),
 ) -> None:
     out: list[str] = []
     w = out.append
@@ -966,36 +1036,33 @@ def write_report(
         )
     )
     w(f"\n{meta['default_note']}\n")
-    motion = meta.get("motion_sweep")
     if motion_rows:
-        w("\n## Sweep of the temporal prior (CoupledSolver, default coupling)\n\n")
-        w(
+        _prior_sweep_section(
+            w,
+            motion_rows,
+            "Sweep of the temporal prior (CoupledSolver, default coupling)",
             f"`sigma_motion_deg` (deg per frame; here {meta['session']['solved_rate_hz']:.3g} "
             "frames/s): on a warm start the joints "
             "are pulled towards the previous frame's solution with this standard deviation "
-            "(off: a pure warm start). All-joint RMSE (deg, every joint of every digit over the "
-            "whole session) by noise level, and the mean QP steps per frame:\n\n"
+            "(off: a pure warm start).",
+            "sigma_motion",
+            "motion ",
+            realistic,
+            meta.get("motion_sweep"),
         )
-        w(
-            _variant_by_noise_table(
-                motion_rows,
-                "sigma_motion",
-                "motion ",
-                lambda rr: f"{_f(rr[0]['rmse_all_deg'])} ({rr[0]['iterations_mean']:.1f})",
-            )
+    if orientation_rows:
+        _prior_sweep_section(
+            w,
+            orientation_rows,
+            "Sweep of the orientation uncertainty (CoupledSolver, default coupling)",
+            "`sigma_orientation_deg`: the uncertainty (deg) of each fingertip's rotation about "
+            "its flexion axis, the orientation the glove measures best (yaw and roll keep "
+            "their defaults).",
+            "sigma_orientation",
+            "orientation ",
+            realistic,
+            meta.get("orientation_sweep"),
         )
-        w(f"\nPer joint type at realistic noise ({realistic:g} deg):\n\n")
-        rows = []
-        for r in motion_rows:
-            if r["noise_deg"] == realistic:
-                rows.append(
-                    [r["variant"].removeprefix("motion ")]
-                    + [_f(r[f"rmse_{t}_deg"]) for t in HEADLINE_TYPES]
-                    + [_f(r["tip_error_mean_mm"])]
-                )
-        w(_table(["sigma_motion"] + [TYPE_LABELS[t] for t in HEADLINE_TYPES] + ["tip mm"], rows))
-        if motion:
-            w(f"\n{motion['note']}\n")
     notes = [r for r in main_rows if r.get("kdl_failed") or r.get("kdl_crashed")]
     if any(r["variant"].startswith("kdl") for r in main_rows):
         w("\n## KDL return codes\n\n")
@@ -1049,7 +1116,7 @@ def run(argv: list[str] | None = None) -> dict:
     session = build_session(rig.hand, size, args.seed)
     n_methods = len(method_variants(rig, 0.0, 0, with_kdl))
     n_sweep = len(sweep_couplings(size["sigmas"], size.get("robust", ())))
-    n_motion = len(size["motion_sigmas"])
+    n_motion = len(size["motion_sigmas"]) + len(size.get("orientation_sigmas", ()))
     total = len(size["noise"]) * (n_methods + n_sweep + n_motion)
     with tqdm(total=total, desc="accuracy", unit="run", disable=args.no_progress) as bar:
         scenarios = {
@@ -1059,6 +1126,11 @@ def run(argv: list[str] | None = None) -> dict:
         main_rows, class_rows = run_methods(rig, session, scenarios, size, args.seed, with_kdl, bar)
         sweep = run_sweep(rig, session, scenarios, size, bar)
         motion_rows = run_motion_sweep(rig, session, scenarios, size, bar)
+        orientation_rows = (
+            run_prior_sweep(rig, session, scenarios, size, bar, "orientation")
+            if size.get("orientation_sigmas")
+            else []
+        )
     elapsed = time.perf_counter() - t0
 
     choices = [choose_sigma(sweep, n) for n in size["noise"]]
@@ -1116,6 +1188,28 @@ def run(argv: list[str] | None = None) -> dict:
                 f"temporal prior: one factor at a time."
             ),
         }
+    orientation_choice = choose_motion(orientation_rows, *PLAUSIBLE_NOISE_DEG)
+    orientation_meta = None
+    if orientation_choice is not None:
+        cur = orientation_label(DEFAULT_SIGMA_ORIENTATION_DEG)
+        levels = ", ".join(f"{n:g}" for n in orientation_choice["noise_deg"])
+        means = ", ".join(
+            f"{v.removeprefix('orientation ')}: {x:.2f}"
+            for v, x in orientation_choice["scores"].items()
+        )
+        orientation_meta = {
+            "choice": orientation_choice,
+            "default": cur,
+            "note": (
+                f"Selection rule (as for the temporal prior): the least all-joint RMSE averaged "
+                f"over the plausible noise levels ({levels} deg): {means} deg; the rule picks "
+                f"`{orientation_choice['best']}`. The default at run time "
+                f"(`DEFAULT_SIGMA_ORIENTATION_DEG` in `coupled_ik/ik/coupled.py`) is `{cur}`. "
+                f"This session has sensor noise only: the hand model and the glove's alignment "
+                f"are exact, which favours trusting the orientation; the study replica adds "
+                f"slip, alignment and calibration errors (`benchmarks/study_replica.py`)."
+            ),
+        }
     n_idx = np.arange(0, len(session.motion), size["step"])
     sc0 = next(iter(scenarios.values()))
     meta = {
@@ -1141,6 +1235,7 @@ def run(argv: list[str] | None = None) -> dict:
         "target_by_noise": targets,
         "default_note": default_note,
         "motion_sweep": motion_meta,
+        "orientation_sweep": orientation_meta,
     }
     plot_sweep(out_dir / f"{stem}_sigma_sweep.png", sweep, class_rows, realistic)
     data = {
@@ -1152,13 +1247,16 @@ def run(argv: list[str] | None = None) -> dict:
         "classes": class_rows,
         "sweep": sweep,
         "motion_sweep": motion_rows,
+        "orientation_sweep": orientation_rows,
     }
     from coupled_ik.compare import _jsonable
 
     data = _jsonable(data)
     (out_dir / f"{stem}.json").write_text(json.dumps(data, indent=2) + "\n")
     report = out_dir / f"{stem}.md"
-    write_report(report, meta, main_rows, class_rows, sweep, choice, target, motion_rows)
+    write_report(
+        report, meta, main_rows, class_rows, sweep, choice, target, motion_rows, orientation_rows
+    )
     if stem != "accuracy":  # the figure link in the report names the full run's file
         text = report.read_text().replace("accuracy_sigma_sweep.png", f"{stem}_sigma_sweep.png")
         report.write_text(text)

@@ -50,6 +50,7 @@ def test_writes_report_json_and_figure(tiny_run):
         "Per motion",
         "Sweep of the coupling sigma",
         "Sweep of the temporal prior",
+        "Sweep of the orientation uncertainty",
     ):
         assert text in md
     assert "accuracy_quick_sigma_sweep.png" in md
@@ -155,6 +156,27 @@ def test_motion_sweep_trades_noise_for_lag(tiny_run):
     assert choice["noise_deg"] == [0.5]  # the plausible range holds only 0.5 of these levels
     assert choice["best"] == min(choice["scores"], key=choice["scores"].get)
     assert choice["scores"]["motion 10"] == pytest.approx(by[("motion 10", 0.5)]["rmse_all_deg"])
+
+
+def test_orientation_sweep_reaches_the_solver_and_matches_the_main_table(tiny_run):
+    _, data = tiny_run
+    rows = data["orientation_sweep"]
+    by = {(r["variant"], r["noise_deg"]): r for r in rows}
+    assert {v for v, _ in by} == {"orientation 2", "orientation 3"}
+    for noise in (0.0, 0.5):
+        # the default's row (3 deg) is the main table's coupled row: same frames, same solver
+        assert by[("orientation 3", noise)]["rmse_dip_deg"] == pytest.approx(
+            _main(data, "coupled", noise)["rmse_dip_deg"]
+        )
+        # ... and the argument reaches the solver: another sigma, other estimates
+        assert by[("orientation 2", noise)]["rmse_all_deg"] != pytest.approx(
+            by[("orientation 3", noise)]["rmse_all_deg"], abs=1e-6
+        )
+    chosen = data["meta"]["orientation_sweep"]
+    assert chosen["default"] == "orientation 3"
+    scores = chosen["choice"]["scores"]
+    assert chosen["choice"]["best"] == min(scores, key=scores.get)
+    assert f"picks `{chosen['choice']['best']}`" in chosen["note"]
 
 
 def test_choose_motion_averages_over_the_plausible_range():

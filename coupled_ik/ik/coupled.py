@@ -165,6 +165,10 @@ sensitive one: on the same session solved at 100 frames/s the rule picks 5 deg, 
 0.06 deg worse (``benchmarks/results/accuracy_100hz/accuracy.md``). ``None`` turns it off
 (pure warm starts, as for exact targets, where any prior is a bias)."""
 
+DEFAULT_SIGMA_ORIENTATION_DEG = 3.0
+"""CoupledSolver's default uncertainty (deg) of the fingertip's rotation about its flexion axis.
+Swept in ``benchmarks/accuracy.py`` (orientation sweep, ``benchmarks/results/accuracy.md``)."""
+
 DEFAULT_TOLERANCE = 1e-3
 """CoupledSolver's default step tolerance (rad on the largest joint step of a digit)."""
 
@@ -250,7 +254,8 @@ class CoupledSolver(Solver):
             :data:`DEFAULT_COUPLING` (robust, Cauchy).
         sigma_position_mm: fingertip position uncertainty (mm).
         sigma_orientation_deg: uncertainty (deg) of the rotation about the fingertip's flexion
-            axis (its pitch), the best-measured part of the orientation.
+            axis (its pitch), the best-measured part of the orientation; default
+            :data:`DEFAULT_SIGMA_ORIENTATION_DEG`.
         sigma_yaw_deg: uncertainty (deg) about the remaining axis across the finger (yaw).
         sigma_roll_deg: uncertainty (deg) about the finger's own long axis; ``math.inf``
             ignores it.
@@ -277,7 +282,7 @@ class CoupledSolver(Solver):
         coupling: Coupling | None = DEFAULT_COUPLING,
         *,
         sigma_position_mm: float = 1.0,
-        sigma_orientation_deg: float = 3.0,
+        sigma_orientation_deg: float = DEFAULT_SIGMA_ORIENTATION_DEG,
         sigma_yaw_deg: float = 30.0,
         sigma_roll_deg: float = 60.0,
         sigma_motion_deg: float | None = DEFAULT_SIGMA_MOTION_DEG,

@@ -62,6 +62,7 @@ from coupled_ik.ik.coupled import (
     DEFAULT_COUPLING,
     DEFAULT_POSITION_HUBER,
     DEFAULT_SIGMA_MOTION_DEG,
+    DEFAULT_SIGMA_ORIENTATION_DEG,
     Coupling,
 )
 from coupled_ik.models import naming
@@ -177,7 +178,7 @@ class QPSolver(Solver):
         coupling: Coupling | None = DEFAULT_COUPLING,
         *,
         sigma_position_mm: float = 1.0,
-        sigma_orientation_deg: float = 3.0,
+        sigma_orientation_deg: float = DEFAULT_SIGMA_ORIENTATION_DEG,
         sigma_yaw_deg: float = 30.0,
         sigma_roll_deg: float = 60.0,
         sigma_motion_deg: float | None = DEFAULT_SIGMA_MOTION_DEG,

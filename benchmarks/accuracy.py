@@ -91,10 +91,10 @@ Protocol
    default is the least all-joint RMSE averaged over the plausible noise range (0.25-1 deg).
 8. **Orientation sweep**: CoupledSolver (default coupling and temporal prior) with
    ``sigma_orientation_deg`` in :data:`ORIENTATION_SIGMAS_DEG`, the uncertainty of each
-   fingertip's rotation about its flexion axis, at every noise level; the same rule as the
-   motion sweep. This session's only error is sensor noise (exact hand model and alignment),
-   so the sweep says what the orientation is worth against noise, not against model errors:
-   the study replica is the check for those.
+   fingertip's rotation about its flexion axis, at every noise level; the motion sweep's
+   score, with a tie (within 1 %) going to the looser sigma. This session's only error is
+   sensor noise (exact hand model and alignment), so the sweep says what the orientation is
+   worth against noise, not against model errors: the study replica is the check for those.
 9. **Target** (issue 5): DIP RMSE of ``coupled`` at least 30 % below ``dls`` at realistic
    noise, PIP and MCP RMSE no worse; the report states whether it is met.
 """
@@ -602,6 +602,26 @@ def choose_motion(rows: list[dict], lo: float, hi: float) -> dict | None:
         for v in names
     }
     return {"noise_deg": noises, "best": min(mean, key=mean.get), "scores": mean}
+
+
+ORIENTATION_TIE = 0.01
+"""Orientation sigmas whose score is within this fraction of the best are a tie (see
+:func:`choose_orientation`)."""
+
+
+def choose_orientation(rows: list[dict], lo: float, hi: float) -> dict | None:
+    """The orientation sweep's rule: :func:`choose_motion`'s score, and among the sigmas
+    within :data:`ORIENTATION_TIE` of the best, the loosest. This session's hand model and
+    alignment are exact, which rewards trusting the orientation; model errors (the study
+    replica's) punish it, so a tie goes to the larger sigma."""
+    choice = choose_motion(rows, lo, hi)
+    if choice is None:
+        return None
+    scores = choice["scores"]
+    best = min(scores.values())
+    sigma = {r["variant"]: r["sigma_orientation_deg"] for r in rows}
+    tied = [v for v, x in scores.items() if x <= best * (1.0 + ORIENTATION_TIE)]
+    return {**choice, "best": max(tied, key=sigma.get), "tied": tied}
 
 
 PLAUSIBLE_NOISE_DEG = (0.25, 1.0)
@@ -1188,7 +1208,7 @@ def run(argv: list[str] | None = None) -> dict:
                 f"temporal prior: one factor at a time."
             ),
         }
-    orientation_choice = choose_motion(orientation_rows, *PLAUSIBLE_NOISE_DEG)
+    orientation_choice = choose_orientation(orientation_rows, *PLAUSIBLE_NOISE_DEG)
     orientation_meta = None
     if orientation_choice is not None:
         cur = orientation_label(DEFAULT_SIGMA_ORIENTATION_DEG)
@@ -1201,8 +1221,10 @@ def run(argv: list[str] | None = None) -> dict:
             "choice": orientation_choice,
             "default": cur,
             "note": (
-                f"Selection rule (as for the temporal prior): the least all-joint RMSE averaged "
-                f"over the plausible noise levels ({levels} deg): {means} deg; the rule picks "
+                f"Selection rule: the least all-joint RMSE averaged over the plausible noise "
+                f"levels ({levels} deg): {means} deg. Scores within {ORIENTATION_TIE:.0%} of "
+                f"the best are a tie, and a tie goes to the looser sigma "
+                f"({', '.join(orientation_choice['tied'])} tie here); the rule picks "
                 f"`{orientation_choice['best']}`. The default at run time "
                 f"(`DEFAULT_SIGMA_ORIENTATION_DEG` in `coupled_ik/ik/coupled.py`) is `{cur}`. "
                 f"This session has sensor noise only: the hand model and the glove's alignment "

@@ -15,7 +15,7 @@ sys.path.insert(0, str(ROOT))
 
 from benchmarks import accuracy  # noqa: E402
 from benchmarks.peers.kdl import kdl_available  # noqa: E402
-from coupled_ik.ik import CoupledSolver  # noqa: E402
+from coupled_ik.ik import DEFAULT_SIGMA_ORIENTATION_DEG, CoupledSolver  # noqa: E402
 from coupled_ik.models.hand import HandModel  # noqa: E402
 from coupled_ik.models.naming import LONG_FINGERS  # noqa: E402
 
@@ -163,9 +163,10 @@ def test_orientation_sweep_reaches_the_solver_and_matches_the_main_table(tiny_ru
     rows = data["orientation_sweep"]
     by = {(r["variant"], r["noise_deg"]): r for r in rows}
     assert {v for v, _ in by} == {"orientation 2", "orientation 3"}
+    default = accuracy.orientation_label(DEFAULT_SIGMA_ORIENTATION_DEG)
     for noise in (0.0, 0.5):
-        # the default's row (3 deg) is the main table's coupled row: same frames, same solver
-        assert by[("orientation 3", noise)]["rmse_dip_deg"] == pytest.approx(
+        # the default's row is the main table's coupled row: same frames, same solver
+        assert by[(default, noise)]["rmse_dip_deg"] == pytest.approx(
             _main(data, "coupled", noise)["rmse_dip_deg"]
         )
         # ... and the argument reaches the solver: another sigma, other estimates
@@ -173,10 +174,23 @@ def test_orientation_sweep_reaches_the_solver_and_matches_the_main_table(tiny_ru
             by[("orientation 3", noise)]["rmse_all_deg"], abs=1e-6
         )
     chosen = data["meta"]["orientation_sweep"]
-    assert chosen["default"] == "orientation 3"
+    assert chosen["default"] == default
     scores = chosen["choice"]["scores"]
     assert chosen["choice"]["best"] == min(scores, key=scores.get)
     assert f"picks `{chosen['choice']['best']}`" in chosen["note"]
+
+
+def test_choose_orientation_breaks_a_tie_towards_the_looser_sigma():
+    rows = [
+        {"variant": f"orientation {s:g}", "sigma_orientation_deg": s, "noise_deg": 0.5,
+         "rmse_all_deg": x}
+        for s, x in ((1.5, 1.000), (2.0, 1.005), (3.0, 1.030))
+    ]  # fmt: skip
+    c = accuracy.choose_orientation(rows, 0.25, 1.0)
+    assert c["tied"] == ["orientation 1.5", "orientation 2"] and c["best"] == "orientation 2"
+    rows[1]["rmse_all_deg"] = 1.02  # 2 % worse: no longer a tie
+    assert accuracy.choose_orientation(rows, 0.25, 1.0)["best"] == "orientation 1.5"
+    assert accuracy.choose_orientation(rows, 5.0, 6.0) is None
 
 
 def test_choose_motion_averages_over_the_plausible_range():

@@ -117,7 +117,7 @@ def add_solver_arguments(p: argparse.ArgumentParser, default: str = "coupled") -
         "--sigma-orientation-deg",
         type=float,
         metavar="DEG",
-        help="fingertip flexion-angle uncertainty, degrees (default 3)",
+        help="fingertip flexion-angle uncertainty, degrees (default 2)",
     )
     g.add_argument(
         "--sigma-motion-deg",

@@ -165,9 +165,13 @@ sensitive one: on the same session solved at 100 frames/s the rule picks 5 deg, 
 0.06 deg worse (``benchmarks/results/accuracy_100hz/accuracy.md``). ``None`` turns it off
 (pure warm starts, as for exact targets, where any prior is a bias)."""
 
-DEFAULT_SIGMA_ORIENTATION_DEG = 3.0
-"""CoupledSolver's default uncertainty (deg) of the fingertip's rotation about its flexion axis.
-Swept in ``benchmarks/accuracy.py`` (orientation sweep, ``benchmarks/results/accuracy.md``)."""
+DEFAULT_SIGMA_ORIENTATION_DEG = 2.0
+"""CoupledSolver's default uncertainty (deg) of the fingertip's rotation about its flexion axis,
+chosen by the orientation sweep of ``benchmarks/accuracy.py`` (``benchmarks/results/accuracy.md``:
+1.5 and 2 tie on sensor noise, 3 scores about 2 % worse) and checked where the hand model and
+the glove are off: against 3 deg (the default until 2026-12-21), the study replica's Phi_bent,
+Phi_MCP and Phi_PIP came out 0.1-0.2 deg lower and Phi_DIP 0.1 deg higher, and the hand-sizing
+benchmark's joint RMSE 0.05-0.4 deg lower; 1.5 deg made the study's Phi_DIP worse (p 0.05)."""
 
 DEFAULT_TOLERANCE = 1e-3
 """CoupledSolver's default step tolerance (rad on the largest joint step of a digit)."""

@@ -123,7 +123,7 @@ def test_sigma_sweep_shows_the_trade_off(tiny_run):
     gauss = _cls(sweep, "sigma 20", 0.0, accuracy.DECOUPLED_CLASS)
     cauchy = _cls(sweep, "cauchy 20 c1", 0.0, accuracy.DECOUPLED_CLASS)
     assert cauchy["robust"] == "cauchy" and cauchy["scale"] == 1.0 and cauchy["sigma_deg"] == 20
-    assert cauchy["rmse_dip_deg"] < 0.7 * gauss["rmse_dip_deg"]
+    assert cauchy["rmse_dip_deg"] < 0.8 * gauss["rmse_dip_deg"]
     # the default's sweep row is the main table's coupled row (same frames, same solver)
     name = accuracy.coupling_label(CoupledSolver(HandModel.default()).coupling)
     if name in {r["variant"] for r in sweep}:

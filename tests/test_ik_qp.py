@@ -128,7 +128,10 @@ def test_the_branch_check_keeps_the_positive_branch_when_the_data_cannot_tell(
     # too. The data cannot tell the two apart, and the rest regularization alone favours the
     # mirrored one (smaller angles): without the tie-break margin it was kept, 8.5 deg off.
     q = synth.free_motion(right_hand, duration=19.99, rate=100.0, seed=0).q[:20]
+    # (at the orientation uncertainty of the run that showed it: with the default since, 2 deg,
+    # this stream does not show it)
     exact = dict(coupling=None, sigma_motion_deg=None, position_huber=None)
+    exact["sigma_orientation_deg"] = 3.0
 
     def thumb_error(margin):
         monkeypatch.setattr(coupled_module, "BRANCH_MARGIN", margin)

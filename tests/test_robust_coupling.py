@@ -10,7 +10,7 @@ from conftest import sample_unique_postures
 from scipy.spatial.transform import Rotation
 
 from coupled_ik import CoupledIKError, synth
-from coupled_ik.ik import CoupledSolver, Coupling
+from coupled_ik.ik import DEFAULT_SIGMA_ORIENTATION_DEG, CoupledSolver, Coupling
 from coupled_ik.ik.qp import QPSolver
 from coupled_ik.models.naming import LONG_FINGERS, hand_joint
 from coupled_ik.models.transforms import make_T
@@ -113,7 +113,7 @@ def test_measured_pose_wins_on_an_isolated_dip_bend(right_hand, sigma, robust):
         assert h.converged
         err_g = abs(g.q_array[i_dip] - q[i_dip]) / _DEG
         err_h = abs(h.q_array[i_dip] - q[i_dip]) / _DEG
-        assert err_g > 1.0  # the Gaussian prior bends the estimate towards the ratio line
+        assert err_g > 0.5  # the Gaussian prior bends the estimate towards the ratio line
         assert err_h < 0.7 * err_g  # the data win over a heavy-tailed one
         assert abs(h.q_array[i_pip] - q[i_pip]) < abs(g.q_array[i_pip] - q[i_pip])
 
@@ -156,8 +156,13 @@ def test_a_coupled_grasp_under_noise_still_benefits(right_hand, noise_mm, noise_
     targets = {d: np.array([f[d] for f in frames]) for d in digits}
     dips = [right_hand.joint_names.index(hand_joint(f, "distal")) for f in digits]
 
+    # the solver is told the orientation noise where it is above the default's uncertainty
+    sigma_o = max(noise_deg, DEFAULT_SIGMA_ORIENTATION_DEG)
+
     def dip_rmse(coupling):  # the coupling's effect alone, without the temporal prior
-        solver = CoupledSolver(right_hand, coupling, sigma_motion_deg=None)
+        solver = CoupledSolver(
+            right_hand, coupling, sigma_motion_deg=None, sigma_orientation_deg=sigma_o
+        )
         tr = solver.solve_trajectory(targets, q0=q_true[0])
         return float(np.sqrt(np.mean((tr.q[:, dips] - q_true[:, dips]) ** 2)) / _DEG)
 

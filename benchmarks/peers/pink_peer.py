@@ -48,7 +48,12 @@ from coupled_ik.ik.base import (
     seed_configuration,
     whole_hand_branch_check,
 )
-from coupled_ik.ik.coupled import DEFAULT_SIGMA_MOTION_DEG, DEFAULT_TOLERANCE, Coupling
+from coupled_ik.ik.coupled import (
+    DEFAULT_SIGMA_MOTION_DEG,
+    DEFAULT_SIGMA_ORIENTATION_DEG,
+    DEFAULT_TOLERANCE,
+    Coupling,
+)
 from coupled_ik.models import naming
 from coupled_ik.models.hand import HandModel
 from coupled_ik.models.naming import DIGITS
@@ -96,7 +101,7 @@ class PinkSolver(Solver):
         coupling: Coupling | None = DEFAULT_COUPLING,
         *,
         sigma_position_mm: float = 1.0,
-        sigma_orientation_deg: float = 3.0,
+        sigma_orientation_deg: float = DEFAULT_SIGMA_ORIENTATION_DEG,
         sigma_yaw_deg: float = 30.0,
         sigma_roll_deg: float = 60.0,
         sigma_motion_deg: float | None = DEFAULT_SIGMA_MOTION_DEG,

@@ -29,8 +29,8 @@ free motion determines it to about a millimetre; along the finger (z) it trades 
 finger's length (a straight finger's tip sits at their sum), so about half the prior's SD is
 left there and the fit says so. Measured in ``benchmarks/hand_origins.py`` (8 simulated
 hands): with the base profile's origins 3 mm off per axis, the long fingers' joint RMSE is
-2.6-3.7 deg with the origins fitted, 5.3-8.9 with the factors alone and 2.0-3.4 with the
-true model; with the origins right, fitting them costs 0.3-0.8 deg. That cost comes with
+2.2-3.3 deg with the origins fitted, 5.3-8.8 with the factors alone and 1.5-2.9 with the
+true model; with the origins right, fitting them costs 0.4-0.9 deg. That cost comes with
 the glove's sensor noise: on the default hand, noise-free glove angles give fitted offsets
 below 0.7 mm, 0.3 deg of noise moves them by about 1 mm dorsally and 1.5 mm proximally (the
 lengths 1-2 % longer). The measured fingertips are not biased (0.03 mm); the shift stays
@@ -938,8 +938,8 @@ def fit_hand_scales(
             :data:`ORIGIN_BOUND_SDS` SDs; None keeps every origin (the default).
         origin_digits: the digits whose origins are fitted (with ``origin_sd_m``); default
             the long fingers: free motion leaves the thumb's CMC origin partly undetermined,
-            and fitting it changed the thumb's joint RMSE by -0.7 deg (origins 3 mm off) to
-            +0.3 deg (origins right) in benchmarks/results/hand_origins.md.
+            and fitting it changed the thumb's joint RMSE by -1.1 deg (origins 3 mm off) to
+            +0.2 deg (origins right) in benchmarks/results/hand_origins.md.
         shortest_within: for a digit that no frame holds straight on its limits (the thumb
             of a flat hand), of the lengths the data cannot tell apart (their data cost, the
             prior left out, within this many chi-square units of the fit's) take the

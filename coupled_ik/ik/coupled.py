@@ -189,9 +189,16 @@ DEFAULT_COUPLING = Coupling()
 7.5 deg: ``Coupling()``'s field defaults. Chosen by the selection rule of
 ``benchmarks/accuracy.py`` at realistic sensor noise (0.5 deg) among the Gaussian priors (sigma
 5-80 deg) and the robust ones, with the default temporal prior on; on the scores averaged over
-the plausible range (0.25-1 deg) it has the best pooled error and is eligible, the rule's pick
-there (``cauchy 10 c0.25``) differing by 0.03 deg (``benchmarks/results/accuracy.md``). Before
-the temporal prior the rule picked sigma 10 deg (scale 0.5)."""
+the plausible range (0.25-1 deg) it had the best pooled error and was eligible. Before the
+temporal prior the rule picked sigma 10 deg (scale 0.5).
+
+The optimum is flat and moves with the other settings: since the orientation uncertainty went
+from 3 to 2 deg (:data:`DEFAULT_SIGMA_ORIENTATION_DEG`) the rule picks sigma 10 again at the
+accuracy benchmark's 33 frames/s (pooled PIP+DIP 1.24 vs 1.29 deg, worse on the decoupled
+posture: worst class 2.17 vs 1.99), while at 100 frames/s it picked sigma 20
+(``benchmarks/results/accuracy.md``, ``accuracy_100hz/``). The study replica does not tell 10
+from 15 apart (every Phi within 0.03 deg, measured 2026-12-21), so the default stays at 15,
+between the two frame rates' picks."""
 
 
 def digit_urdf(urdf: str, digit: str) -> str:

@@ -261,3 +261,33 @@ def test_console_script_runs_and_demo_prints_the_error_table(tmp_path):
     assert coupled < regression  # the vendor's regression cannot follow decoupled postures
     assert math.isfinite(dls)
     assert (tmp_path / "demo" / "solved_coupled.csv").exists()
+
+
+def test_solver_options_help_names_the_solvers_defaults():
+    # the CLI states the defaults in its help without importing the solver (start-up time):
+    # they must follow the solver's own when those change
+    import argparse
+    import inspect
+
+    from coupled_ik.commands.common import add_solver_arguments
+    from coupled_ik.ik import (
+        DEFAULT_COUPLING,
+        DEFAULT_POSITION_HUBER,
+        DEFAULT_SIGMA_MOTION_DEG,
+        DEFAULT_SIGMA_ORIENTATION_DEG,
+        CoupledSolver,
+    )
+
+    p = argparse.ArgumentParser()
+    add_solver_arguments(p)
+    helps = {a.option_strings[0]: a.help for a in p._actions if a.option_strings}
+    position = inspect.signature(CoupledSolver).parameters["sigma_position_mm"].default
+    for option, value in (
+        ("--coupling-sigma", DEFAULT_COUPLING.sigma_deg),
+        ("--coupling-scale", DEFAULT_COUPLING.scale),
+        ("--sigma-position-mm", position),
+        ("--sigma-orientation-deg", DEFAULT_SIGMA_ORIENTATION_DEG),
+        ("--sigma-motion-deg", DEFAULT_SIGMA_MOTION_DEG),
+        ("--position-huber", DEFAULT_POSITION_HUBER),
+    ):
+        assert f"default {value:g}" in " ".join(helps[option].split()), option

@@ -435,13 +435,15 @@ def test_a_killed_stream_leaves_a_journal_that_recover_writes(tmp_path):
 
 def test_stream_replay_matches_solve(tmp_path):
     """stream --port replay: solves every frame as `solve` does (same warm starts), and flags
-    the same bad frames (here a glove angle the glove cannot take)."""
+    the same bad frames (here a glove angle the glove cannot take), the first ones too (before
+    any valid frame told the stream which digits it has)."""
     from coupled_ik.drivers.simulated import SimulatedSource
 
     rec = SimulatedSource("pinch", realtime=False, rate=50).recording
     rec_path = tmp_path / "rec.csv"
     table = rec.table()
-    table["index_f_joint"][7] = 4.0  # rad: beyond the F joint's 175 deg
+    for i in (0, 1, 7):
+        table["index_f_joint"][i] = 4.0  # rad: beyond the F joint's 175 deg
     write_table(rec_path, table)
     out = tmp_path / "solved.csv"
     r = run_cli("stream", "--port", f"replay:{rec_path}", "--speed", "8", "--every-frame",
@@ -452,14 +454,34 @@ def test_stream_replay_matches_solve(tmp_path):
     got, ref = read_table(out), read_table(tmp_path / "ref.csv")
     assert len(got) == len(ref) == len(rec)
     np.testing.assert_array_equal(got["valid"], ref["valid"])
-    assert ref["valid"][7] == 0
+    assert ref["valid"][[0, 1, 7]].tolist() == [0, 0, 0]
+    assert np.all(np.isnan(got["index_distal_joint"][:2]))  # no posture before the first
     for summary in (r.stdout, expected.stdout):
-        assert "glove angle outside the glove's joint limits: 1" in summary
+        assert "glove angle outside the glove's joint limits: 3" in summary
     ok = ref["valid"] == 1
     assert ok.sum() > 0.9 * len(rec)
     for name in HAND_JOINT_NAMES:
         np.testing.assert_allclose(got[name][ok], ref[name][ok], atol=1e-9)
     np.testing.assert_allclose(got.time, (rec.time - rec.time[0]) / 8, atol=0.05)
+
+
+def test_stream_writes_a_recording_of_bad_frames_only_flagged(tmp_path):
+    """No frame valid: the digits are never known, but every frame is still written, flagged
+    (no fingertip columns), and counted."""
+    from coupled_ik.drivers.simulated import SimulatedSource
+
+    rec = SimulatedSource("pinch", realtime=False, rate=50).recording
+    table = {k: v[:20] for k, v in rec.table().items()}
+    table["index_f_joint"][:] = 4.0
+    rec_path, out = tmp_path / "rec.csv", tmp_path / "solved.csv"
+    write_table(rec_path, table)
+    r = run_cli("stream", "--port", f"replay:{rec_path}", "--speed", "8", "--every-frame",
+                "--no-udp", "-o", str(out))  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    got = read_table(out)
+    assert len(got) == 20 and not got["valid"].any()
+    assert np.all(np.isnan(got["index_distal_joint"])) and "index_tip_error" not in got.names
+    assert "glove angle outside the glove's joint limits: 20" in r.stdout
 
 
 class _Burst(GloveSource):

@@ -12,6 +12,8 @@ bounded and a short hiccup (the OS scheduling another process) costs no sample;
 grows when the solver is slower than the glove). An invalid sample (out of the calibrated range,
 NaN, a glove angle outside the glove's joint limits, stale vendor data) is not solved: the last
 posture is sent again with ``"valid": false``, so clients see that the stream is alive.
+With ``-o`` every sample solved or rejected is a row of the output (``valid`` 0 for the
+rejected, NaN angles before the first valid one), as ``coupled-ik solve`` writes them.
 
 Datagram ``quality`` keys: ``converged`` (bool), ``iterations``, ``tip_position_error_m``
 ({digit: m}), ``latency_s`` (from the sample's arrival on the host to the solve's end) and
@@ -239,6 +241,9 @@ class LiveSolver:
         self.tip_error_n = 0
         self.table: SolvedTable | None = None
         self.t0: float | None = None
+        # (sample time, latency) of the samples rejected before the first valid one: the
+        # table's tip columns wait for the digits, but these rows belong in it too
+        self._early: list[tuple[float, float]] = []
 
     def _start(self, angles) -> None:
         from coupled_ik.models import naming
@@ -260,6 +265,24 @@ class LiveSolver:
         self._no_tip = [math.nan] * len(self.digits)
         if self.journal is not None:
             self.journal.start(self.joint_names, self.digits)
+        self._add_early()
+
+    def _add_early(self) -> None:
+        nan_q = [math.nan] * len(self.joint_names)
+        for t, latency in self._early:
+            row = (t - self.t0, nan_q, False, False, 0, self._no_tip, latency)
+            self.table.add(*row)
+            if self.journal is not None:
+                self.journal.add(*row)
+        self._early = []
+
+    def finish(self) -> None:
+        """After the last sample: if none was valid, the table of the rejected ones (no
+        fingertip columns: the digits were never known), so that they are written too."""
+        if self.table is None and self._early:
+            self.table = SolvedTable(self.joint_names, ())
+            self._no_tip = []
+            self._add_early()
 
     def _reject(self, reason: str) -> None:
         self.invalid += 1
@@ -309,9 +332,11 @@ class LiveSolver:
             )  # fmt: skip
         latency = time.monotonic() - received
         self.latency.add(latency)
-        if self.table is not None:
-            if self.t0 is None:
-                self.t0 = sample.time
+        if self.t0 is None:
+            self.t0 = sample.time
+        if self.table is None:  # no valid sample yet: kept for the table
+            self._early.append((sample.time, latency))
+        else:
             if sol is None:
                 row = (sample.time - self.t0, q.tolist(), False, False, 0, self._no_tip, latency)
             else:
@@ -455,6 +480,7 @@ def _stream(args, output, udp, source, ls: LiveSolver) -> tuple[int, CoupledIKEr
         if publisher is not None:
             publisher.close()
 
+    ls.finish()
     if output is not None and ls.table is not None and len(ls.table):
         write_frames(output, ls.table)
     if ls.journal is not None:  # the frames are written (or there are none)

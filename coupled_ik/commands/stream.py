@@ -241,9 +241,9 @@ class LiveSolver:
         self.tip_error_n = 0
         self.table: SolvedTable | None = None
         self.t0: float | None = None
-        # (sample time, latency) of the samples rejected before the first valid one: the
+        # sample times and latencies of the samples rejected before the first valid one: the
         # table's tip columns wait for the digits, but these rows belong in it too
-        self._early: list[tuple[float, float]] = []
+        self._early = (array("d"), array("d"))
 
     def _start(self, angles) -> None:
         from coupled_ik.models import naming
@@ -269,17 +269,17 @@ class LiveSolver:
 
     def _add_early(self) -> None:
         nan_q = [math.nan] * len(self.joint_names)
-        for t, latency in self._early:
+        for t, latency in zip(*self._early):
             row = (t - self.t0, nan_q, False, False, 0, self._no_tip, latency)
             self.table.add(*row)
             if self.journal is not None:
                 self.journal.add(*row)
-        self._early = []
+        self._early = (array("d"), array("d"))
 
     def finish(self) -> None:
         """After the last sample: if none was valid, the table of the rejected ones (no
         fingertip columns: the digits were never known), so that they are written too."""
-        if self.table is None and self._early:
+        if self.table is None and len(self._early[0]):
             self.table = SolvedTable(self.joint_names, ())
             self._no_tip = []
             self._add_early()
@@ -335,7 +335,8 @@ class LiveSolver:
         if self.t0 is None:
             self.t0 = sample.time
         if self.table is None:  # no valid sample yet: kept for the table
-            self._early.append((sample.time, latency))
+            self._early[0].append(sample.time)
+            self._early[1].append(latency)
         else:
             if sol is None:
                 row = (sample.time - self.t0, q.tolist(), False, False, 0, self._no_tip, latency)

@@ -852,9 +852,11 @@ def _shortest_consistent(
         y[:k] = x[:k] * t
         return y
 
+    n_prior = len(prob.prior_residuals(x))  # the residual vector ends with the prior's
+
     def data_cost(t: float) -> float:
         vp.q = q.copy()  # every trial from the fit's postures: the search is deterministic
-        return float(np.sum(vp.residuals(scaled(t))[: -len(prob.prior_residuals(x))] ** 2))
+        return float(np.sum(vp.residuals(scaled(t))[:-n_prior] ** 2))
 
     limit = data_cost(1.0) + within
     t_low = max(1.0 - _SHORTEST_SEARCH, low / float(np.min(x[:k])))

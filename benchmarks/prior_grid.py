@@ -1,0 +1,373 @@
+"""The priors' joint sweep: coupling sigma x temporal prior x orientation uncertainty.
+
+``benchmarks/accuracy.py`` chooses CoupledSolver's three prior settings one factor at a time:
+the coupling's sigma with the default temporal prior and orientation, the temporal prior
+(``sigma_motion_deg``) with the default coupling and orientation, the orientation uncertainty
+(``sigma_orientation_deg``) with the other two at their defaults. The factors interact (a
+stiffer temporal prior does part of the coupling's work near a straight finger, a tighter
+orientation part of both), and the one-factor optima move with the frame rate. This benchmark
+runs the whole grid on the accuracy benchmark's session (the same motion, glove, noise and
+metrics: see that module's docstring) at two frame rates, and says where the defaults sit.
+
+- Grid: the Cauchy coupling (scale 0.5) at sigma :data:`COUPLING_SIGMAS_DEG`, the temporal
+  prior at :data:`MOTION_SIGMAS_DEG` (deg per frame), the orientation at
+  :data:`ORIENTATION_SIGMAS_DEG`; every other argument at its default.
+- Data: the session at 33 and 100 frames/s (every 3rd frame and every frame of the 100 Hz
+  motion), sensor noise over the plausible range (0.25, 0.5 and 1 deg).
+- Score (deg), the accuracy benchmark's motion and orientation rule: the all-joint RMSE
+  (every joint of every digit, the whole session) averaged over the noise levels, per frame
+  rate; the grid's score is the mean of the two rates' scores. Also reported: the PIP-DIP
+  scores of the coupling rule (``pooled`` and the worse of the coupled and decoupled classes).
+- Rule: the defaults stand while their score is within :data:`TIE` of the grid's best (the
+  optimum is flat, and this session has no model errors, which would punish trusting priors
+  and data more); otherwise the report names the better setting.
+
+    python -m benchmarks.prior_grid [--quick] [--jobs N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import itertools
+import math
+import multiprocessing as mp
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks import accuracy  # noqa: E402
+from benchmarks.meta import machine_text, write_report  # noqa: E402
+from coupled_ik.compare import compare  # noqa: E402
+from coupled_ik.ik import CoupledSolver, Coupling  # noqa: E402
+from coupled_ik.ik.coupled import (  # noqa: E402
+    DEFAULT_COUPLING,
+    DEFAULT_SIGMA_MOTION_DEG,
+    DEFAULT_SIGMA_ORIENTATION_DEG,
+)
+from coupled_ik.models.naming import DIGITS  # noqa: E402
+from coupled_ik.parallel import can_fork  # noqa: E402
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+COUPLING_SIGMAS_DEG = (10.0, 15.0, 20.0, 30.0)
+"""Sigmas (deg) of the grid's Cauchy coupling (scale 0.5, the default's)."""
+MOTION_SIGMAS_DEG = (3.0, 5.0, 7.0, 10.0)
+"""The grid's temporal priors (``sigma_motion_deg``, deg per frame)."""
+ORIENTATION_SIGMAS_DEG = (1.5, 2.0, 3.0, 4.0)
+"""The grid's orientation uncertainties (``sigma_orientation_deg``, deg)."""
+TIE = 0.01
+"""Scores within this fraction of the grid's best are a tie (the defaults stand)."""
+FACTORS = ("coupling_sigma_deg", "sigma_motion_deg", "sigma_orientation_deg")
+
+SIZES = {
+    "full": {
+        "steps": (3, 1),
+        "noise": (0.25, 0.5, 1.0),
+        "coupling": COUPLING_SIGMAS_DEG,
+        "motion": MOTION_SIGMAS_DEG,
+        "orientation": ORIENTATION_SIGMAS_DEG,
+        "session": {k: accuracy.SIZES["full"][k] for k in ("grasps", "pinch_rounds", "spreads")}
+        | {"free_s": accuracy.SIZES["full"]["free_s"]},
+    },
+    "quick": {
+        "steps": (10,),
+        "noise": (0.5,),
+        "coupling": (10.0, 15.0),
+        "motion": (3.0, 7.0),
+        "orientation": (2.0, 3.0),
+        "session": {"grasps": 1, "pinch_rounds": 1, "spreads": 1, "free_s": 2.0},
+    },
+}
+
+_SHARED: dict | None = None  # the rig and the scenarios, inherited by forked workers
+
+
+def default_point() -> tuple[float, float, float]:
+    """The defaults at run time, as a grid point (coupling sigma, motion, orientation)."""
+    return (DEFAULT_COUPLING.sigma_deg, DEFAULT_SIGMA_MOTION_DEG, DEFAULT_SIGMA_ORIENTATION_DEG)
+
+
+def grid_points(size: dict) -> list[tuple[float, float, float]]:
+    return list(itertools.product(size["coupling"], size["motion"], size["orientation"]))
+
+
+def solver_for(point: tuple[float, float, float]):
+    """A factory of CoupledSolver at a grid point (the coupling: the default's with sigma)."""
+    c_sigma, motion, orientation = point
+    coupling = Coupling(
+        ratio=DEFAULT_COUPLING.ratio,
+        sigma_deg=c_sigma,
+        robust=DEFAULT_COUPLING.robust,
+        scale=DEFAULT_COUPLING.scale,
+    )
+    return lambda h: CoupledSolver(
+        h, coupling=coupling, sigma_motion_deg=motion, sigma_orientation_deg=orientation
+    )
+
+
+def _run_point(point: tuple[float, float, float]) -> list[dict]:
+    """Rows of one grid point: per frame rate and noise level, the session's errors."""
+    rig, session, scenarios = _SHARED["rig"], _SHARED["session"], _SHARED["scenarios"]
+    hand = rig.hand
+    rows = []
+    for (step, noise), sc in scenarios.items():
+        masks = accuracy.class_masks(hand, session, step)
+        table = compare(hand, {"grid": solver_for(point)}, [sc])
+        res = table.results[("grid", sc.name)]
+        no_tips = np.full((len(sc.q_true), len(DIGITS)), np.nan)  # joint errors only
+        errors = {
+            name: accuracy.selected_errors(hand, sc, res, masks[key], no_tips)
+            for name, key in (
+                ("all", "all"),
+                ("coupled", accuracy.COUPLED_CLASS),
+                ("decoupled", accuracy.DECOUPLED_CLASS),
+            )
+        }
+        a = errors["all"]
+        rows.append(
+            {
+                **dict(zip(FACTORS, point)),
+                "rate_hz": float(session.motion.rate / step),
+                "noise_deg": noise,
+                "rmse_all_deg": a["rmse_all_deg"],
+                "rmse_mcp_deg": a["rmse_mcp_deg"],
+                "rmse_pip_deg": a["rmse_pip_deg"],
+                "rmse_dip_deg": a["rmse_dip_deg"],
+                "rmse_thumb_deg": a["rmse_thumb_deg"],
+                "pooled_pip_dip_deg": math.sqrt(
+                    0.5 * (a["rmse_pip_deg"] ** 2 + a["rmse_dip_deg"] ** 2)
+                ),
+                "coupled_class_deg": 0.5
+                * (errors["coupled"]["rmse_pip_deg"] + errors["coupled"]["rmse_dip_deg"]),
+                "decoupled_class_deg": 0.5
+                * (errors["decoupled"]["rmse_pip_deg"] + errors["decoupled"]["rmse_dip_deg"]),
+                "converged_pct": table.rows[0]["converged_pct"],
+            }
+        )
+    return rows
+
+
+def summarize(rows: list[dict]) -> list[dict]:
+    """Per grid point: the scores per frame rate (averaged over the noise levels) and the
+    grid's score (the mean over the rates), sorted best first."""
+    keys = ("rmse_all_deg", "pooled_pip_dip_deg", "coupled_class_deg", "decoupled_class_deg")
+    by: dict[tuple, list[dict]] = {}
+    for r in rows:
+        by.setdefault(tuple(r[f] for f in FACTORS), []).append(r)
+    rates = sorted({r["rate_hz"] for r in rows})
+    out = []
+    for point, rs in by.items():
+        s = dict(zip(FACTORS, point))
+        for rate in rates:
+            sel = [r for r in rs if r["rate_hz"] == rate]
+            for k in keys:
+                s[f"{k}@{rate:g}"] = float(np.mean([r[k] for r in sel]))
+        s["score"] = float(np.mean([s[f"rmse_all_deg@{rate:g}"] for rate in rates]))
+        s["worst_class"] = float(
+            np.mean(
+                [
+                    max(s[f"coupled_class_deg@{rate:g}"], s[f"decoupled_class_deg@{rate:g}"])
+                    for rate in rates
+                ]
+            )
+        )
+        out.append(s)
+    return sorted(out, key=lambda s: s["score"])
+
+
+def verdict(summary: list[dict], default: tuple[float, float, float]) -> dict:
+    """Where the defaults sit: their rank and score against the best, and the rule's result."""
+    best = summary[0]
+    point = lambda s: tuple(s[f] for f in FACTORS)  # noqa: E731
+    found = [i for i, s in enumerate(summary) if point(s) == default]
+    if not found:
+        return {"best": point(best), "best_score": best["score"], "default_in_grid": False}
+    rank = found[0]
+    d = summary[rank]
+    excess = d["score"] / best["score"] - 1.0
+    return {
+        "best": point(best),
+        "best_score": best["score"],
+        "default_in_grid": True,
+        "default": default,
+        "default_rank": rank + 1,
+        "default_score": d["score"],
+        "default_excess": excess,
+        "defaults_stand": excess <= TIE,
+        "tied": [point(s) for s in summary if s["score"] <= best["score"] * (1.0 + TIE)],
+    }
+
+
+def marginals(summary: list[dict]) -> dict[str, list[dict]]:
+    """Per factor and value: the best score over the other two factors, and where it is."""
+    out = {}
+    for f in FACTORS:
+        rows = []
+        for v in sorted({s[f] for s in summary}):
+            sel = [s for s in summary if s[f] == v]
+            b = min(sel, key=lambda s: s["score"])
+            rows.append({"value": v, "best_score": b["score"], "at": [b[g] for g in FACTORS]})
+        out[f] = rows
+    return out
+
+
+def _point_text(p) -> str:
+    return f"coupling {p[0]:g}, motion {p[1]:g}, orientation {p[2]:g}"
+
+
+def _markdown(data: dict) -> str:
+    s, v, summary = data["settings"], data["verdict"], data["summary"]
+    rates = [f"{r:g}" for r in data["rates_hz"]]
+    noise = ", ".join(f"{n:g}" for n in s["noise"])
+    intro = (__doc__ or "").split("\n\n", 1)[1].split("\n    python")[0].strip()
+    parts = [
+        "# The priors' joint sweep",
+        "",
+        f"Command: `{data['command']}`, {data['date']}.",
+        "",
+        f"Machine: {data['machine']}. Run time {data['run_time_s']:.0f} s "
+        f"({data['jobs']} worker process(es)).",
+        "",
+        intro,
+        "",
+        f"Sensor noise {noise} deg; frame rates {', '.join(rates)} frames/s; "
+        f"{len(summary)} grid points. Scores in deg.",
+        "",
+        "## Verdict",
+        "",
+    ]
+    if v["default_in_grid"]:
+        parts.append(
+            f"The defaults ({_point_text(v['default'])}) score {v['default_score']:.3f} deg, "
+            f"rank {v['default_rank']} of {len(summary)}, {100 * v['default_excess']:.1f} % "
+            f"above the grid's best ({_point_text(v['best'])}, {v['best_score']:.3f} deg). "
+            + (
+                f"Within the {TIE:.0%} tie: the defaults stand."
+                if v["defaults_stand"]
+                else f"Outside the {TIE:.0%} tie: the grid's best is better."
+            )
+            + f" {len(v['tied'])} point(s) tie with the best."
+        )
+    else:
+        parts.append(
+            f"The defaults are not a grid point; the best is {_point_text(v['best'])} "
+            f"({v['best_score']:.3f} deg)."
+        )
+    per_rate = [f"all@{r}" for r in rates]
+    header = (
+        ["rank", "coupling sigma", "motion", "orientation", "score"]
+        + per_rate
+        + [f"PIP-DIP pooled@{r}" for r in rates]
+        + ["worst class (PIP+DIP)/2"]
+    )
+
+    default = tuple(v.get("default", ()))
+
+    def line(i, x):
+        rank = str(i + 1) + (" (defaults)" if tuple(x[f] for f in FACTORS) == default else "")
+        cells = [rank, f"{x[FACTORS[0]]:g}", f"{x[FACTORS[1]]:g}", f"{x[FACTORS[2]]:g}"]
+        cells.append(f"{x['score']:.3f}")
+        cells += [f"{x[f'rmse_all_deg@{r}']:.3f}" for r in rates]
+        cells += [f"{x[f'pooled_pip_dip_deg@{r}']:.3f}" for r in rates]
+        cells.append(f"{x['worst_class']:.3f}")
+        return "| " + " | ".join(cells) + " |"
+
+    top = 10
+    parts += [
+        "",
+        f"## The best {min(top, len(summary))} grid points, and the defaults",
+        "",
+        "`score`: the mean over the frame rates of `all@rate` (the all-joint RMSE averaged "
+        "over the noise levels at that rate). `PIP-DIP pooled`: sqrt((PIP^2 + DIP^2) / 2) "
+        "over the session; `worst class`: the worse of (PIP + DIP) / 2 on the coupled motions "
+        "and on the pinched finger, averaged over the rates (the coupling rule's scores).",
+        "",
+        "| " + " | ".join(header) + " |",
+        "|" + "|".join("---" for _ in header) + "|",
+    ]
+    for i, x in enumerate(summary):
+        if i < top or tuple(x[f] for f in FACTORS) == default:
+            parts.append(line(i, x))
+    parts += ["", "## Each factor's best over the other two", ""]
+    for f, rows in data["marginals"].items():
+        parts += [f"`{f}`:", "", "| value | best score | at (coupling, motion, orientation) |"]
+        parts.append("|---|---|---|")
+        for r in rows:
+            at = ", ".join(f"{x:g}" for x in r["at"])
+            parts.append(f"| {r['value']:g} | {r['best_score']:.3f} | {at} |")
+        parts.append("")
+    return "\n".join(parts)
+
+
+def run(argv: list[str] | None = None) -> dict:
+    global _SHARED
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.prior_grid", description=(__doc__ or "").split("\n")[0]
+    )
+    ap.add_argument("--quick", action="store_true", help="small sizes (a smoke run)")
+    ap.add_argument("--out", type=Path, default=RESULTS, help="results folder")
+    ap.add_argument(
+        "--jobs", type=int, default=os.cpu_count() or 1, help="worker processes (default: cores)"
+    )
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = ap.parse_args(argv)
+    if args.jobs < 1:
+        ap.error("--jobs must be >= 1")
+    size = SIZES["quick" if args.quick else "full"]
+    from tqdm import tqdm
+
+    t0 = time.perf_counter()
+    rig = accuracy.Rig()
+    session = accuracy.build_session(rig.hand, size["session"], seed=0)
+    # the accuracy benchmark's noise seeds: seed + 100 + the level's index in its sweep
+    seeds = {n: 100 + accuracy.NOISE_LEVELS_DEG.index(n) for n in size["noise"]}
+    scenarios = {
+        (step, n): rig.scenario(session, n, step, seeds[n])
+        for step in size["steps"]
+        for n in size["noise"]
+    }
+    _SHARED = {"rig": rig, "session": session, "scenarios": scenarios}
+    points = grid_points(size)
+    jobs = min(args.jobs, len(points)) if can_fork() else 1
+    rows: list[dict] = []
+    with tqdm(total=len(points), desc="prior grid", unit="point", disable=args.no_progress) as bar:
+        if jobs > 1:
+            with mp.get_context("fork").Pool(jobs) as pool:
+                for r in pool.imap_unordered(_run_point, points):
+                    rows += r
+                    bar.update(1)
+        else:
+            for p in points:
+                rows += _run_point(p)
+                bar.update(1)
+    _SHARED = None
+    rows.sort(key=lambda r: tuple(r[f] for f in FACTORS) + (r["rate_hz"], r["noise_deg"]))
+    summary = summarize(rows)
+    data = {
+        "command": "python -m benchmarks.prior_grid" + (" --quick" if args.quick else ""),
+        "date": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        "machine": machine_text(),
+        "run_time_s": time.perf_counter() - t0,
+        "jobs": jobs,
+        "settings": {k: list(v) if isinstance(v, tuple) else v for k, v in size.items()},
+        "rates_hz": sorted({r["rate_hz"] for r in rows}),
+        "verdict": verdict(summary, default_point()),
+        "marginals": marginals(summary),
+        "summary": summary,
+        "rows": rows,
+    }
+    write_report(
+        args.out, "prior_grid_quick" if args.quick else "prior_grid", data, _markdown(data)
+    )
+    return data
+
+
+if __name__ == "__main__":
+    run()

@@ -84,7 +84,8 @@ Protocol
    pick the weakest coupling and throw away what it does for the PIP of natural motion.)
 7. **Motion sweep**: CoupledSolver (default coupling) with the temporal prior
    ``sigma_motion_deg`` in :data:`MOTION_SIGMAS_DEG` (deg per frame, at this benchmark's
-   33 frames/s; off: pure warm starts) at every noise level. Near a straight digit one
+   33 frames/s; off: pure warm starts) at every noise level (the default follows the frame
+   rate, :func:`coupled_ik.ik.motion_sigma_deg`: 7.2 deg at 33 frames/s). Near a straight digit one
    combination of its flexions barely moves the fingertip, so sensor noise moves the estimate
    along it freely (the thumb most: its MCP lower limit is below 0); the prior towards the
    previous frame holds it, and costs a lag on fast motion and a bias on exact targets. The
@@ -124,7 +125,6 @@ from coupled_ik import synth  # noqa: E402
 from coupled_ik.compare import JOINT_TYPES, RunResult, Scenario, compare, joint_type  # noqa: E402
 from coupled_ik.ik import AnalyticFingerSolver, CoupledSolver, Coupling, DLSSolver  # noqa: E402
 from coupled_ik.ik.coupled import (  # noqa: E402
-    DEFAULT_SIGMA_MOTION_DEG,
     DEFAULT_SIGMA_ORIENTATION_DEG,
 )
 from coupled_ik.ik.regression import (  # noqa: E402
@@ -287,25 +287,39 @@ class Session:
 
 
 def build_session(hand: HandModel, size: dict, seed: int = 0) -> Session:
-    """Grasps, pinches of every long finger, spreads and natural free motion, concatenated."""
+    """Grasps, pinches of every long finger, spreads and natural free motion, concatenated,
+    at ``size["rate"]`` frames/s (default :data:`coupled_ik.synth.DEFAULT_RATE`, 100 Hz)."""
     rng = np.random.default_rng(seed)
     tremor = synth.Tremor()
+    rate = size.get("rate", synth.DEFAULT_RATE)
     parts: list[tuple[synth.Motion, str, str]] = []
     parts.append(
-        (synth.power_grasp(hand, n_grasps=size["grasps"], tremor=tremor, seed=rng), "grasp", "")
+        (
+            synth.power_grasp(hand, n_grasps=size["grasps"], rate=rate, tremor=tremor, seed=rng),
+            "grasp",
+            "",
+        )
     )
     for _ in range(size["pinch_rounds"]):
         for f in LONG_FINGERS:
-            parts.append((synth.precision_pinch(hand, f, tremor=tremor, seed=rng), "pinch", f))
+            parts.append(
+                (synth.precision_pinch(hand, f, rate=rate, tremor=tremor, seed=rng), "pinch", f)
+            )
     parts.append(
         (
-            synth.finger_spread(hand, n_spreads=size["spreads"], tremor=tremor, seed=rng),
+            synth.finger_spread(
+                hand, n_spreads=size["spreads"], rate=rate, tremor=tremor, seed=rng
+            ),
             "spread",
             "",
         )
     )
     parts.append(
-        (natural_free_motion(hand, duration=size["free_s"], tremor=tremor, seed=rng), "free", "")
+        (
+            natural_free_motion(hand, duration=size["free_s"], rate=rate, tremor=tremor, seed=rng),
+            "free",
+            "",
+        )
     )
     motion = synth.concatenate([m for m, _, _ in parts])
     kind = np.concatenate([np.full(len(m), k, dtype=object) for m, k, _ in parts])
@@ -1190,8 +1204,10 @@ def run(argv: list[str] | None = None) -> dict:
     motion_choice = choose_motion(motion_rows, *PLAUSIBLE_NOISE_DEG)
     motion_meta = None
     if motion_choice is not None:
-        current_motion = CoupledSolver(rig.hand).w_motion
-        cur = motion_label(DEFAULT_SIGMA_MOTION_DEG if current_motion is not None else None)
+        rate = session.motion.rate / size["step"]
+        current = CoupledSolver(rig.hand)
+        current.adapt_to_rate(rate)  # as compare() does on the scenarios
+        cur = f"motion {current.sigma_motion_deg:.1f}" if current.w_motion else motion_label(None)
         levels = ", ".join(f"{n:g}" for n in motion_choice["noise_deg"])
         means = ", ".join(
             f"{v.removeprefix('motion ')}: {x:.2f}" for v, x in motion_choice["scores"].items()
@@ -1202,10 +1218,12 @@ def run(argv: list[str] | None = None) -> dict:
             "note": (
                 f"Selection rule: the least all-joint RMSE averaged over the plausible noise "
                 f"levels ({levels} deg): {means} deg; the rule picks `{motion_choice['best']}`. "
-                f"The default at run time (`DEFAULT_SIGMA_MOTION_DEG` in "
-                f"`coupled_ik/ik/coupled.py`) is `{cur}`. The sweep varies the temporal prior "
-                f"with the default coupling, and the coupling sweep above runs with the default "
-                f"temporal prior: one factor at a time."
+                f"The default at run time follows the frame rate (`motion_sigma_deg` in "
+                f"`coupled_ik/ik/coupled.py`: 5 deg at 100 frames/s, x (100 Hz / rate)^(1/3)): "
+                f"`{cur}` at this benchmark's {rate:.3g} frames/s. The sweep varies the "
+                f"temporal prior with the default coupling, and the coupling sweep above runs "
+                f"with the default temporal prior: one factor at a time "
+                f"(`benchmarks/prior_grid.py` sweeps them jointly)."
             ),
         }
     orientation_choice = choose_orientation(orientation_rows, *PLAUSIBLE_NOISE_DEG)

@@ -189,8 +189,7 @@ def solve_drift(
     rec = scenario.recording
     tracker = None
     if track:
-        rate = 1.0 / float(np.median(np.diff(rec.time)))
-        tracker = make_alignment_tracker(scenario.T_initial, rate, track_rate)
+        tracker = make_alignment_tracker(scenario.T_initial, rec.frame_rate, track_rate)
     pipeline = Pipeline(hand, glove, solver, scenario.T_initial, alignment_tracker=tracker)
     return pipeline.solve_recording(rec)
 

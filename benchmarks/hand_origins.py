@@ -60,6 +60,8 @@ SIZES = {
     "full": {"seeds": list(range(1, 9)), "origin_sd_mm": [0.0, 3.0], "test_s": 4.0},
     "quick": {"seeds": [1], "origin_sd_mm": [3.0], "test_s": 1.5},
 }
+TEST_RATE_HZ = 33.0
+"""Frame rate of the test motion (Hz); the solver's temporal prior is scaled to it."""
 METHODS = (
     "base",
     "scales",
@@ -96,7 +98,7 @@ def sizing_recording(hand: HandModel, glove: GloveModel, seed: int) -> Recording
 def joint_rmse(profile: HandProfile, hand: HandModel, q: np.ndarray) -> dict[str, float]:
     """CoupledSolver on ``profile`` tracking the true ``hand``'s postures ``q``: RMSE (deg)."""
     frames = [hand.fingertip_frames(x) for x in q]
-    solver = CoupledSolver(HandModel.from_profile(profile))
+    solver = CoupledSolver(HandModel.from_profile(profile), frame_rate_hz=TEST_RATE_HZ)
     est = np.array([s.q_array for s in solver.solve_sequence(frames, q[0])])
     err = np.degrees(est - q)
     out = {"all": float(np.sqrt(np.mean(err**2)))}
@@ -125,7 +127,7 @@ def experiment(origin_sd_mm: float, seed: int, test_s: float) -> dict:
             warnings.simplefilter("ignore")  # unidentified parameters: reported, not raised
             result = fit_hand_from_recording(rec, glove, None, base, **kw)
         fits[name] = (result.profile, time.perf_counter() - t0)
-    q = synth.free_motion(hand, duration=test_s, rate=33.0, seed=seed + 11).q
+    q = synth.free_motion(hand, duration=test_s, rate=TEST_RATE_HZ, seed=seed + 11).q
     rows = []
     for name in METHODS:
         profile, fit_s = fits[name]

@@ -10,8 +10,10 @@ runs the whole grid on the accuracy benchmark's session (the same motion, glove,
 metrics: see that module's docstring) at two frame rates, and says where the defaults sit.
 
 - Grid: the Cauchy coupling (scale 0.5) at sigma :data:`COUPLING_SIGMAS_DEG`, the temporal
-  prior at :data:`MOTION_SIGMAS_DEG` (deg per frame), the orientation at
-  :data:`ORIENTATION_SIGMAS_DEG`; every other argument at its default.
+  prior at :data:`MOTION_SIGMAS_DEG` (deg per frame at 100 frames/s, scaled to each frame
+  rate by the default's law, :func:`coupled_ik.ik.motion_sigma_deg`; with ``--per-frame``
+  the same sigma per frame at every rate), the orientation at :data:`ORIENTATION_SIGMAS_DEG`;
+  every other argument at its default.
 - Data: the session at 33 and 100 frames/s (every 3rd frame and every frame of the 100 Hz
   motion), sensor noise over the plausible range (0.25, 0.5 and 1 deg).
 - Score (deg), the accuracy benchmark's motion and orientation rule: the all-joint RMSE
@@ -45,7 +47,7 @@ if __package__ in (None, ""):
 from benchmarks import accuracy  # noqa: E402
 from benchmarks.meta import machine_text, write_report  # noqa: E402
 from coupled_ik.compare import compare  # noqa: E402
-from coupled_ik.ik import CoupledSolver, Coupling  # noqa: E402
+from coupled_ik.ik import CoupledSolver, Coupling, motion_sigma_deg  # noqa: E402
 from coupled_ik.ik.coupled import (  # noqa: E402
     DEFAULT_COUPLING,
     DEFAULT_SIGMA_MOTION_DEG,
@@ -58,8 +60,8 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 COUPLING_SIGMAS_DEG = (10.0, 15.0, 20.0, 30.0)
 """Sigmas (deg) of the grid's Cauchy coupling (scale 0.5, the default's)."""
-MOTION_SIGMAS_DEG = (3.0, 5.0, 7.0, 10.0)
-"""The grid's temporal priors (``sigma_motion_deg``, deg per frame)."""
+MOTION_SIGMAS_DEG = (3.0, 4.0, 5.0, 6.0, 7.0)
+"""The grid's temporal priors (``sigma_motion_deg``, deg per frame at 100 frames/s)."""
 ORIENTATION_SIGMAS_DEG = (1.5, 2.0, 3.0, 4.0)
 """The grid's orientation uncertainties (``sigma_orientation_deg``, deg)."""
 TIE = 0.01
@@ -80,7 +82,7 @@ SIZES = {
         "steps": (10,),
         "noise": (0.5,),
         "coupling": (10.0, 15.0),
-        "motion": (3.0, 7.0),
+        "motion": (3.0, 5.0),
         "orientation": (2.0, 3.0),
         "session": {"grasps": 1, "pinch_rounds": 1, "spreads": 1, "free_s": 2.0},
     },
@@ -90,17 +92,28 @@ _SHARED: dict | None = None  # the rig and the scenarios, inherited by forked wo
 
 
 def default_point() -> tuple[float, float, float]:
-    """The defaults at run time, as a grid point (coupling sigma, motion, orientation)."""
+    """The defaults at run time, as a grid point (coupling sigma, motion at 100 frames/s,
+    orientation)."""
     return (DEFAULT_COUPLING.sigma_deg, DEFAULT_SIGMA_MOTION_DEG, DEFAULT_SIGMA_ORIENTATION_DEG)
+
+
+def motion_at(sigma: float, rate_hz: float, per_frame: bool = False) -> float:
+    """The grid's temporal prior ``sigma`` (deg per frame at 100 frames/s) at ``rate_hz``:
+    scaled as the default is (:func:`motion_sigma_deg`), or ``sigma`` itself (``per_frame``)."""
+    if per_frame:
+        return sigma
+    return sigma * motion_sigma_deg(rate_hz) / motion_sigma_deg(100.0)
 
 
 def grid_points(size: dict) -> list[tuple[float, float, float]]:
     return list(itertools.product(size["coupling"], size["motion"], size["orientation"]))
 
 
-def solver_for(point: tuple[float, float, float]):
-    """A factory of CoupledSolver at a grid point (the coupling: the default's with sigma)."""
+def solver_for(point: tuple[float, float, float], rate_hz: float = 100.0, per_frame=False):
+    """A factory of CoupledSolver at a grid point for data at ``rate_hz`` (the coupling: the
+    default's with the point's sigma; the temporal prior: :func:`motion_at`)."""
     c_sigma, motion, orientation = point
+    motion = motion_at(motion, rate_hz, per_frame)
     coupling = Coupling(
         ratio=DEFAULT_COUPLING.ratio,
         sigma_deg=c_sigma,
@@ -119,7 +132,9 @@ def _run_point(point: tuple[float, float, float]) -> list[dict]:
     rows = []
     for (step, noise), sc in scenarios.items():
         masks = accuracy.class_masks(hand, session, step)
-        table = compare(hand, {"grid": solver_for(point)}, [sc])
+        rate = float(session.motion.rate / step)
+        factory = solver_for(point, rate, _SHARED["per_frame"])
+        table = compare(hand, {"grid": factory}, [sc])
         res = table.results[("grid", sc.name)]
         no_tips = np.full((len(sc.q_true), len(DIGITS)), np.nan)  # joint errors only
         errors = {
@@ -134,7 +149,8 @@ def _run_point(point: tuple[float, float, float]) -> list[dict]:
         rows.append(
             {
                 **dict(zip(FACTORS, point)),
-                "rate_hz": float(session.motion.rate / step),
+                "rate_hz": rate,
+                "sigma_motion_per_frame_deg": motion_at(point[1], rate, _SHARED["per_frame"]),
                 "noise_deg": noise,
                 "rmse_all_deg": a["rmse_all_deg"],
                 "rmse_mcp_deg": a["rmse_mcp_deg"],
@@ -168,12 +184,12 @@ def summarize(rows: list[dict]) -> list[dict]:
         for rate in rates:
             sel = [r for r in rs if r["rate_hz"] == rate]
             for k in keys:
-                s[f"{k}@{rate:g}"] = float(np.mean([r[k] for r in sel]))
-        s["score"] = float(np.mean([s[f"rmse_all_deg@{rate:g}"] for rate in rates]))
+                s[f"{k}@{rate:.3g}"] = float(np.mean([r[k] for r in sel]))
+        s["score"] = float(np.mean([s[f"rmse_all_deg@{rate:.3g}"] for rate in rates]))
         s["worst_class"] = float(
             np.mean(
                 [
-                    max(s[f"coupled_class_deg@{rate:g}"], s[f"decoupled_class_deg@{rate:g}"])
+                    max(s[f"coupled_class_deg@{rate:.3g}"], s[f"decoupled_class_deg@{rate:.3g}"])
                     for rate in rates
                 ]
             )
@@ -182,7 +198,7 @@ def summarize(rows: list[dict]) -> list[dict]:
     return sorted(out, key=lambda s: s["score"])
 
 
-def verdict(summary: list[dict], default: tuple[float, float, float]) -> dict:
+def verdict(summary: list[dict], default: tuple[float, float, float] | None) -> dict:
     """Where the defaults sit: their rank and score against the best, and the rule's result."""
     best = summary[0]
     point = lambda s: tuple(s[f] for f in FACTORS)  # noqa: E731
@@ -224,7 +240,7 @@ def _point_text(p) -> str:
 
 def _markdown(data: dict) -> str:
     s, v, summary = data["settings"], data["verdict"], data["summary"]
-    rates = [f"{r:g}" for r in data["rates_hz"]]
+    rates = [f"{r:.3g}" for r in data["rates_hz"]]
     noise = ", ".join(f"{n:g}" for n in s["noise"])
     intro = (__doc__ or "").split("\n\n", 1)[1].split("\n    python")[0].strip()
     parts = [
@@ -238,7 +254,13 @@ def _markdown(data: dict) -> str:
         intro,
         "",
         f"Sensor noise {noise} deg; frame rates {', '.join(rates)} frames/s; "
-        f"{len(summary)} grid points. Scores in deg.",
+        f"{len(summary)} grid points. Scores in deg. The temporal prior (`motion`) is "
+        + (
+            "in deg per frame, the same at every rate (`--per-frame`)."
+            if data["motion_per_frame"]
+            else "in deg per frame at 100 frames/s, scaled to each rate as the default is "
+            "(x (100 Hz / rate)^(1/3))."
+        ),
         "",
         "## Verdict",
         "",
@@ -317,23 +339,56 @@ def run(argv: list[str] | None = None) -> dict:
         "--jobs", type=int, default=os.cpu_count() or 1, help="worker processes (default: cores)"
     )
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument(
+        "--rate", type=float, default=None, help="the session's frame rate, Hz (default 100)"
+    )
+    ap.add_argument(
+        "--steps", type=int, nargs="+", default=None, help="solve every STEP-th frame (each)"
+    )
+    ap.add_argument("--noise", type=float, nargs="+", default=None, help="noise levels, deg")
+    for name, what in (
+        ("coupling", "coupling sigmas"),
+        ("motion", "temporal priors"),
+        ("orientation", "orientation sigmas"),
+    ):
+        ap.add_argument(f"--{name}", type=float, nargs="+", default=None, help=f"{what}, deg")
+    ap.add_argument(
+        "--per-frame",
+        action="store_true",
+        help="the temporal priors per frame at every rate (default: scaled by the default's law)",
+    )
+    ap.add_argument("--name", default=None, help="the results' file name (default prior_grid)")
     args = ap.parse_args(argv)
     if args.jobs < 1:
         ap.error("--jobs must be >= 1")
-    size = SIZES["quick" if args.quick else "full"]
+    size = dict(SIZES["quick" if args.quick else "full"])
+    for key in ("steps", "noise", "coupling", "motion", "orientation"):
+        value = getattr(args, key)
+        if value is not None:
+            if not all(v >= 0 if key == "noise" else v > 0 for v in value):
+                ap.error(f"--{key} values must be {'>= 0' if key == 'noise' else '> 0'}")
+            size[key] = tuple(value)
+    if args.rate is not None:
+        if not args.rate > 0:
+            ap.error("--rate must be > 0")
+        size["session"] = {**size["session"], "rate": args.rate}
     from tqdm import tqdm
 
     t0 = time.perf_counter()
     rig = accuracy.Rig()
     session = accuracy.build_session(rig.hand, size["session"], seed=0)
     # the accuracy benchmark's noise seeds: seed + 100 + the level's index in its sweep
-    seeds = {n: 100 + accuracy.NOISE_LEVELS_DEG.index(n) for n in size["noise"]}
+    levels = accuracy.NOISE_LEVELS_DEG
+    seeds = {
+        n: 100 + (levels.index(n) if n in levels else len(levels) + k)
+        for k, n in enumerate(size["noise"])
+    }
     scenarios = {
         (step, n): rig.scenario(session, n, step, seeds[n])
         for step in size["steps"]
         for n in size["noise"]
     }
-    _SHARED = {"rig": rig, "session": session, "scenarios": scenarios}
+    _SHARED = {"rig": rig, "session": session, "scenarios": scenarios, "per_frame": args.per_frame}
     points = grid_points(size)
     jobs = min(args.jobs, len(points)) if can_fork() else 1
     rows: list[dict] = []
@@ -351,23 +406,24 @@ def run(argv: list[str] | None = None) -> dict:
     rows.sort(key=lambda r: tuple(r[f] for f in FACTORS) + (r["rate_hz"], r["noise_deg"]))
     summary = summarize(rows)
     data = {
-        "command": "python -m benchmarks.prior_grid" + (" --quick" if args.quick else ""),
+        "command": "python -m benchmarks.prior_grid" + (" " + " ".join(argv) if argv else ""),
         "date": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "machine": machine_text(),
         "run_time_s": time.perf_counter() - t0,
         "jobs": jobs,
+        "motion_per_frame": args.per_frame,
         "settings": {k: list(v) if isinstance(v, tuple) else v for k, v in size.items()},
         "rates_hz": sorted({r["rate_hz"] for r in rows}),
-        "verdict": verdict(summary, default_point()),
+        # per frame, the defaults (which follow the rate) are no grid point
+        "verdict": verdict(summary, None if args.per_frame else default_point()),
         "marginals": marginals(summary),
         "summary": summary,
         "rows": rows,
     }
-    write_report(
-        args.out, "prior_grid_quick" if args.quick else "prior_grid", data, _markdown(data)
-    )
+    name = args.name or ("prior_grid_quick" if args.quick else "prior_grid")
+    write_report(args.out, name, data, _markdown(data))
     return data
 
 
 if __name__ == "__main__":
-    run()
+    run(sys.argv[1:])

@@ -110,7 +110,7 @@ from benchmarks.peers.kdl import KDLPeer, kdl_available  # noqa: E402
 from coupled_ik import synth  # noqa: E402
 from coupled_ik.compare import Scenario, SolverRunner, compare  # noqa: E402
 from coupled_ik.ik import CoupledSolver, DLSSolver  # noqa: E402
-from coupled_ik.ik.coupled import DEFAULT_COUPLING, DEFAULT_SIGMA_MOTION_DEG  # noqa: E402
+from coupled_ik.ik.coupled import DEFAULT_COUPLING, motion_sigma_deg  # noqa: E402
 from coupled_ik.ik.regression import (  # noqa: E402
     RegressionCalibration,
     RegressionSolver,
@@ -1094,7 +1094,7 @@ def run(argv: list[str] | None = None) -> dict:
         "error_model": dataclasses.asdict(em),
         "solver_defaults": {
             "coupled": f"coupling={DEFAULT_COUPLING!r}, "
-            f"sigma_motion_deg={DEFAULT_SIGMA_MOTION_DEG:g}",
+            f"sigma_motion_deg=auto ({motion_sigma_deg(RATE):.1f} deg per frame at {RATE:g} Hz)",
             "dls": "DLSSolver defaults (damping 0.01, limits clamp, 100 iterations, 1 restart)",
         },
         "paper": PAPER,

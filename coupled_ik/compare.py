@@ -121,6 +121,8 @@ class Scenario:
         readings: per frame the glove readings ``{glove joint: rad}``, for solvers that use
             them instead of the targets (``solver.uses_readings``, the vendor regression);
             None if not available.
+        rate_hz: the frames' rate (Hz), None if unknown. Solvers whose temporal prior
+            follows the frame rate (``adapt_to_rate``) are told it before they run.
     """
 
     name: str
@@ -129,6 +131,7 @@ class Scenario:
     mode: str = "stream"
     q0: np.ndarray | None = None
     readings: Sequence[Mapping[str, float] | None] | None = None
+    rate_hz: float | None = None
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -148,6 +151,10 @@ class Scenario:
             raise CoupledIKError(f"Scenario {self.name!r}: readings must have {n} frames")
         if self.q0 is not None:
             self.q0 = np.asarray(self.q0, dtype=float)
+        if self.rate_hz is not None and not (self.rate_hz > 0 and math.isfinite(self.rate_hz)):
+            raise CoupledIKError(
+                f"Scenario {self.name!r}: rate_hz must be > 0 and finite, got {self.rate_hz}"
+            )
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -180,6 +187,7 @@ class Scenario:
         orientation_noise_deg: float = 0.0,
         seed: int = 0,
         q0: np.ndarray | str | None = "first",
+        rate_hz: float | None = None,
     ) -> Scenario:
         """Targets from the hand's FK of known postures, with optional Gaussian noise.
 
@@ -195,6 +203,7 @@ class Scenario:
             seed: noise seed.
             q0: the stream's first warm start: ``"first"`` (the true first posture, a
                 tracker that is already locked on), None (cold) or an array (rad).
+            rate_hz: the postures' frame rate (Hz), None if unknown.
         """
         q_true = np.atleast_2d(np.asarray(q_true, dtype=float))
         naming.check_digits(digits, "digit in Scenario.from_postures")
@@ -213,7 +222,7 @@ class Scenario:
                 frame[d] = T
             frames.append(frame)
         start = q_true[0].copy() if isinstance(q0, str) and q0 == "first" else q0
-        return cls(name, frames, q_true=q_true, mode=mode, q0=start)
+        return cls(name, frames, q_true=q_true, mode=mode, q0=start, rate_hz=rate_hz)
 
     @classmethod
     def from_recording(cls, name: str, recording, pipeline, *, mode: str = "stream") -> Scenario:
@@ -221,7 +230,7 @@ class Scenario:
 
         Frames the pipeline marks invalid (NaN, out-of-range raw values, ``valid = 0``) become
         None. Ground truth comes from the recording's ``true_<hand joint>`` columns, if any
-        (joints without one are NaN).
+        (joints without one are NaN); the frame rate from its timestamps.
 
         Args:
             name: the scenario's label.
@@ -254,7 +263,14 @@ class Scenario:
             for j, joint in enumerate(hand.joint_names):
                 if true_column(joint) in recording:
                     q_true[:, j] = recording[true_column(joint)]
-        return cls(name, frames, q_true=q_true, mode=mode, readings=readings)
+        return cls(
+            name,
+            frames,
+            q_true=q_true,
+            mode=mode,
+            readings=readings,
+            rate_hz=recording.frame_rate,
+        )
 
 
 # -- running ------------------------------------------------------------------------------------
@@ -314,6 +330,7 @@ class SolverRunner:
         iters = np.zeros(n, dtype=np.int64)
         uses_readings = getattr(solver, "uses_readings", False) and scenario.readings is not None
         warm = scenario.mode == "stream"
+        solver.adapt_to_rate(scenario.rate_hz)
         prev = None if scenario.q0 is None else np.asarray(scenario.q0, dtype=float)
         for i, targets in enumerate(scenario.frames[: self.warmup_frames]):
             if targets is not None:

@@ -385,6 +385,7 @@ class Pipeline:
             )
         angles, ok, reasons = self.glove_angles(rec)
         digits = self.digits_in(angles)
+        self.solver.adapt_to_rate(rec.frame_rate)  # a temporal prior follows the frame rate
         if on_invalid == "fail" and not ok.all():
             first = int(np.flatnonzero(~ok)[0])
             raise RecordingError(

@@ -188,6 +188,11 @@ class Recording:
         """Time from the first to the last frame, seconds (0 for fewer than two frames)."""
         return float(self.time[-1] - self.time[0]) if len(self.time) > 1 else 0.0
 
+    @property
+    def frame_rate(self) -> float | None:
+        """Frames per second from the median time step (Hz); None for fewer than two frames."""
+        return frame_rate(self.time)
+
     def as_matrix(self, names: Sequence[str]) -> np.ndarray:
         """Columns stacked side by side, shape (N, len(names)), in the order given.
 
@@ -214,6 +219,14 @@ class Recording:
 
 # --------------------------------------------------------------------------------------------
 # Schema of input recordings
+
+
+def frame_rate(time: np.ndarray) -> float | None:
+    """Frames per second of timestamps (s): one over the median positive step (robust to gaps
+    and to the odd late frame); None where no step is positive and finite."""
+    dt = np.diff(np.asarray(time, dtype=float))
+    dt = dt[np.isfinite(dt) & (dt > 0)]
+    return float(1.0 / np.median(dt)) if dt.size else None
 
 
 def _schema_problem(name: str, allowed_extra: Callable[[str], bool]) -> str | None:

@@ -272,10 +272,12 @@ def test_solver_options_help_names_the_solvers_defaults():
     from coupled_ik.commands.common import add_solver_arguments
     from coupled_ik.ik import (
         DEFAULT_COUPLING,
+        DEFAULT_FRAME_RATE_HZ,
         DEFAULT_POSITION_HUBER,
         DEFAULT_SIGMA_MOTION_DEG,
         DEFAULT_SIGMA_ORIENTATION_DEG,
         CoupledSolver,
+        motion_sigma_deg,
     )
 
     p = argparse.ArgumentParser()
@@ -287,7 +289,11 @@ def test_solver_options_help_names_the_solvers_defaults():
         ("--coupling-scale", DEFAULT_COUPLING.scale),
         ("--sigma-position-mm", position),
         ("--sigma-orientation-deg", DEFAULT_SIGMA_ORIENTATION_DEG),
-        ("--sigma-motion-deg", DEFAULT_SIGMA_MOTION_DEG),
+        ("--sigma-motion-deg", DEFAULT_SIGMA_MOTION_DEG),  # at 100 frames/s
         ("--position-huber", DEFAULT_POSITION_HUBER),
     ):
         assert f"default {value:g}" in " ".join(helps[option].split()), option
+    motion = " ".join(helps["--sigma-motion-deg"].split())
+    assert f"at {DEFAULT_FRAME_RATE_HZ:g} frames/s" in motion
+    assert f"7.2 at 33, {motion_sigma_deg(200):.0f} at 200" in motion
+    assert f"{motion_sigma_deg(100 / 3):.1f}" == "7.2"

@@ -75,6 +75,18 @@ def test_the_defaults_point_is_the_default_solver(runs):
     assert row["rate_hz"] == pytest.approx(100.0 / step)
 
 
+def test_the_grids_temporal_prior_follows_the_rate_as_the_default_does():
+    assert prior_grid.motion_at(5.0, 100.0) == pytest.approx(5.0)
+    assert prior_grid.motion_at(5.0, 800.0) == pytest.approx(2.5)
+    assert prior_grid.motion_at(4.0, 800.0, per_frame=True) == 4.0
+    hand = accuracy.Rig().hand
+    s = prior_grid.solver_for((15.0, 6.0, 2.0), rate_hz=12.5)(hand)
+    assert s.sigma_motion_deg == pytest.approx(12.0)
+    assert not prior_grid.verdict([{"score": 1.0, **dict.fromkeys(prior_grid.FACTORS, 1.0)}], None)[
+        "default_in_grid"
+    ]
+
+
 def test_solver_for_sets_the_three_priors():
     hand = accuracy.Rig().hand
     s = prior_grid.solver_for((10.0, 3.0, 1.5))(hand)

@@ -49,10 +49,11 @@ from coupled_ik.ik.base import (
     whole_hand_branch_check,
 )
 from coupled_ik.ik.coupled import (
-    DEFAULT_SIGMA_MOTION_DEG,
+    AUTO,
     DEFAULT_SIGMA_ORIENTATION_DEG,
     DEFAULT_TOLERANCE,
     Coupling,
+    RateScaledMotionPrior,
 )
 from coupled_ik.models import naming
 from coupled_ik.models.hand import HandModel
@@ -74,15 +75,15 @@ def pink_available() -> tuple[bool, str]:
     return True, f"pin-pink {pink.__version__}"
 
 
-class PinkSolver(Solver):
+class PinkSolver(RateScaledMotionPrior, Solver):
     """CoupledSolver's estimator written with pink's FrameTask and JointCouplingTask.
 
     Args:
         hand: the hand model.
         coupling: the PIP-DIP coupling, or None to turn it off.
         sigma_position_mm, sigma_orientation_deg, sigma_yaw_deg, sigma_roll_deg,
-            sigma_motion_deg, regularization: as in CoupledSolver (mm, deg, 1/rad^2), with
-            its defaults (the temporal prior included).
+            sigma_motion_deg, frame_rate_hz, regularization: as in CoupledSolver (mm, deg,
+            Hz, 1/rad^2), with its defaults (the temporal prior and its frame rate included).
         max_iterations: IK steps at most per frame (cold starts get twice as many).
         tolerance: stop when the largest joint step is below this (rad); CoupledSolver's
             default, so that both stop by the same rule.
@@ -104,7 +105,8 @@ class PinkSolver(Solver):
         sigma_orientation_deg: float = DEFAULT_SIGMA_ORIENTATION_DEG,
         sigma_yaw_deg: float = 30.0,
         sigma_roll_deg: float = 60.0,
-        sigma_motion_deg: float | None = DEFAULT_SIGMA_MOTION_DEG,
+        sigma_motion_deg: float | str | None = AUTO,
+        frame_rate_hz: float | None = None,
         regularization: float = 1e-6,
         max_iterations: int = 30,
         tolerance: float = DEFAULT_TOLERANCE,
@@ -126,6 +128,7 @@ class PinkSolver(Solver):
                 "pink's joint coupling task; use a Gaussian Coupling (robust=None)"
             )
         self._pink = pink
+        self._init_motion_prior("PinkSolver", sigma_motion_deg, frame_rate_hz)
         self.coupling = coupling
         self.max_iterations = int(max_iterations)
         self.tolerance = float(tolerance)
@@ -172,8 +175,8 @@ class PinkSolver(Solver):
             self.rest_task = pink.PostureTask(cost=math.sqrt(regularization))
             self.rest_task.set_target(np.zeros(model.nq))
         self.motion_task = None
-        if sigma_motion_deg is not None:
-            self.motion_task = pink.PostureTask(cost=1.0 / (sigma_motion_deg * _DEG))
+        if self.sigma_motion_deg is not None:
+            self.motion_task = pink.PostureTask(cost=1.0 / (self.sigma_motion_deg * _DEG))
         self.limits = [ConfigurationLimit(model, config_limit_gain=config_limit_gain)]
         self._seed = seed_configuration(hand)
         self._analytic = AnalyticFingerSolver(hand) if hand.profile is not None else None
@@ -193,6 +196,9 @@ class PinkSolver(Solver):
             position_huber=None,
             regularization=regularization,
         ).cost
+
+    def _motion_prior_changed(self) -> None:
+        self.motion_task.cost = 1.0 / (self.sigma_motion_deg * _DEG)
 
     def _full(self, qvec: np.ndarray) -> np.ndarray:
         q = self._q_full.copy()

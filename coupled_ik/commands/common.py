@@ -123,8 +123,9 @@ def add_solver_arguments(p: argparse.ArgumentParser, default: str = "coupled") -
         "--sigma-motion-deg",
         type=float,
         metavar="DEG",
-        help="temporal prior towards the previous frame, degrees per frame (default 7; tuned "
-        "at 33-100 frames/s: raise it for sparser frames)",
+        help="temporal prior towards the previous frame, degrees per frame (default 5 at 100 "
+        "frames/s, scaled to the data's frame rate as (100 Hz / rate)^(1/3): 7.2 at 33, 4 at "
+        "200; a number given here is used at every rate)",
     )
     g.add_argument(
         "--position-huber",

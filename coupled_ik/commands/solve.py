@@ -90,15 +90,6 @@ def output_paths(inputs: list[Path], output: Path | None, fmt: str | None) -> li
     return paths
 
 
-def _frame_rate(rec) -> float:
-    """Frames per second of a recording (median time step); 100 Hz when it cannot tell."""
-    import numpy as np
-
-    dt = np.diff(np.asarray(rec.time, dtype=float))
-    dt = dt[np.isfinite(dt) & (dt > 0)]
-    return float(1.0 / np.median(dt)) if dt.size else 100.0
-
-
 def run(args: argparse.Namespace) -> int:
     from coupled_ik.pipeline import Pipeline
 
@@ -141,7 +132,7 @@ def _solve_one(args, pipeline, rec_path: Path, out_path: Path, progress) -> None
     rec = read_recording(rec_path)
     if args.track_alignment or args.track_rate is not None:
         pipeline.alignment_tracker = pipeline._make_tracker(
-            common.make_tracker(args, pipeline.T_palm_glove, _frame_rate(rec))
+            common.make_tracker(args, pipeline.T_palm_glove, rec.frame_rate or 100.0)
         )
     cols, summary = pipeline.solve_recording(
         rec,

@@ -35,8 +35,6 @@ from array import array
 from collections import deque
 from pathlib import Path
 
-import numpy as np
-
 from coupled_ik.commands import common, live
 from coupled_ik.errors import CoupledIKError, DeviceError
 
@@ -379,12 +377,12 @@ def _status_text(ls: LiveSolver, received: live.RateMeter, published: int, sourc
 
 
 def _frame_rate(source, rate: float) -> float:
-    """Frames per second of the data (for the alignment tracker's memory): a replayed
-    recording's own rate, else the rate asked of the board or simulator."""
+    """Frames per second of the data (for the alignment tracker's memory and the solver's
+    temporal prior): a replayed recording's own rate, else the rate asked of the board or
+    simulator."""
     recording = getattr(source, "recording", None)
-    if recording is not None and len(recording) > 1:
-        return float(1.0 / np.median(np.diff(recording.time)))
-    return float(rate)
+    measured = None if recording is None else recording.frame_rate
+    return float(rate) if measured is None else measured
 
 
 def run(args: argparse.Namespace) -> int:
@@ -403,11 +401,11 @@ def run(args: argparse.Namespace) -> int:
     glove = common.load_glove(args, hand.side)
     T_palm_glove = common.load_alignment(args, hand.side)
     source = live.make_source(args, sensors)
-    tracker = common.make_tracker(args, T_palm_glove, _frame_rate(source, args.rate))
-    pipeline = Pipeline(
-        hand, glove, common.make_solver(args, hand), T_palm_glove, sensors,
-        alignment_tracker=tracker,
-    )  # fmt: skip
+    rate = _frame_rate(source, args.rate)
+    tracker = common.make_tracker(args, T_palm_glove, rate)
+    solver = common.make_solver(args, hand)
+    solver.adapt_to_rate(rate)  # a temporal prior follows the frame rate
+    pipeline = Pipeline(hand, glove, solver, T_palm_glove, sensors, alignment_tracker=tracker)
     # refuses to start over an unfinished stream's journal
     journal = None if output is None else StreamJournal(output)
     ls = LiveSolver(pipeline, live.SampleConverter(sensors, glove.joint_limits()), journal=journal)

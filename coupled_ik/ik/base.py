@@ -135,6 +135,13 @@ class Solver(abc.ABC):
             d: np.array([hand.joint_names.index(j) for j in hand.digit_joints(d)]) for d in DIGITS
         }
 
+    def adapt_to_rate(self, rate_hz: float | None) -> None:
+        """The data's frame rate (Hz; None if unknown), told by whoever knows it (Pipeline,
+        compare, the command line) before a stream. Solvers whose settings follow the rate (a
+        temporal prior: :class:`~coupled_ik.ik.coupled.RateScaledMotionPrior`) adapt; the
+        others ignore it."""
+        del rate_hz  # nothing here follows the rate
+
     @abc.abstractmethod
     def solve(
         self, targets: Targets, q0: Mapping[str, float] | np.ndarray | None = None

@@ -154,16 +154,109 @@ class Coupling:
         return w * a * a if a <= k else w * (2.0 * k * a - k * k)
 
 
-DEFAULT_SIGMA_MOTION_DEG = 7.0
-"""CoupledSolver's default temporal prior (deg per frame): on a warm start the joints are pulled
-towards ``q0`` (the previous frame's solution) with this standard deviation. Near a straight
-digit one combination of its flexions barely moves the fingertip (a singularity), and sensor
-noise moves the estimate along it freely; the prior holds it. Chosen by the motion-prior sweep
-of ``benchmarks/accuracy.py`` (the least all-joint RMSE over the plausible noise of 0.25-1 deg,
-at 33 frames/s; ``benchmarks/results/accuracy.md``). It is a per-frame quantity, but not a
-sensitive one: on the same session solved at 100 frames/s the rule picks 5 deg, and 7 scores
-0.06 deg worse (``benchmarks/results/accuracy_100hz/accuracy.md``). ``None`` turns it off
-(pure warm starts, as for exact targets, where any prior is a bias)."""
+DEFAULT_FRAME_RATE_HZ = 100.0
+"""The frame rate (Hz) a solver assumes until it is told the data's (:meth:`adapt_to_rate`):
+the glove's default (``--rate``, :class:`~coupled_ik.drivers.serial.SerialSource`)."""
+
+MOTION_SIGMA_AT_100HZ_DEG = 5.0
+"""The temporal prior (deg per frame) at 100 frames/s; see :func:`motion_sigma_deg`."""
+
+MOTION_RATE_EXPONENT = 1.0 / 3.0
+"""How the temporal prior per frame scales with the frame interval; see
+:func:`motion_sigma_deg`."""
+
+
+def motion_sigma_deg(rate_hz: float) -> float:
+    """The default temporal prior (deg per frame) for data at ``rate_hz`` frames/s::
+
+        sigma = 5 deg * (100 Hz / rate) ** (1/3)
+
+    (8.0 deg at 25 Hz, 7.2 at 33, 6.3 at 50, 5.0 at 100, 4.0 at 200, 3.1 at 400). On a warm
+    start the joints are pulled towards ``q0`` (the previous frame's solution) with this
+    standard deviation. Near a straight digit one combination of its flexions barely moves
+    the fingertip (a singularity), and sensor noise moves the estimate along it freely; the
+    prior holds it. The closer the frames, the less a joint moves between two of them and the
+    more frames see the same noise: the best sigma per frame falls with the rate.
+
+    Measured by ``benchmarks/prior_grid.py`` (``results/prior_grid_motion_by_rate.md``): the
+    accuracy benchmark's session simulated at 400 frames/s and solved at 25-400 frames/s, the
+    least all-joint RMSE over the plausible sensor noise (0.25-1 deg) is at 8.4, 7.2, 6.7,
+    5.2, 4.0 and 3.3 deg per frame at 25, 33, 50, 100, 200 and 400 frames/s: a power law of
+    exponent -0.34 through 5.2 deg at 100 Hz. A fixed 7 deg (the default until 2026-12-21,
+    tuned at 33 frames/s) scores 4 % worse at 100 frames/s and 20 % worse at 400.
+    """
+    if not (rate_hz > 0 and math.isfinite(rate_hz)):
+        raise CoupledIKError(f"frame rate must be > 0 Hz and finite, got {rate_hz}")
+    return MOTION_SIGMA_AT_100HZ_DEG * (100.0 / rate_hz) ** MOTION_RATE_EXPONENT
+
+
+DEFAULT_SIGMA_MOTION_DEG = motion_sigma_deg(DEFAULT_FRAME_RATE_HZ)
+"""The temporal prior (deg per frame) at :data:`DEFAULT_FRAME_RATE_HZ`: 5 deg. The solvers'
+default (``sigma_motion_deg="auto"``) follows the data's frame rate
+(:func:`motion_sigma_deg`); ``None`` turns the prior off (pure warm starts, as for exact
+targets, where any prior is a bias)."""
+
+AUTO = "auto"
+"""``sigma_motion_deg="auto"``: the temporal prior follows the frame rate."""
+
+
+class RateScaledMotionPrior:
+    """The temporal prior's settings of a solver, scaled to the data's frame rate.
+
+    ``sigma_motion_deg``: a number (deg per frame, fixed), None (off) or ``"auto"``
+    (:func:`motion_sigma_deg` of the frame rate). ``frame_rate_hz``: the data's rate if the
+    caller knows it, else None: the solver assumes :data:`DEFAULT_FRAME_RATE_HZ` until
+    :meth:`adapt_to_rate` tells it the data's rate (``Pipeline.solve_recording``,
+    :func:`coupled_ik.compare.compare` on a scenario from a recording and the command line do,
+    from the timestamps). A rate given here is kept.
+    """
+
+    sigma_motion_deg: float | None
+    frame_rate_hz: float
+    w_motion: float | None
+
+    def _init_motion_prior(
+        self, who: str, sigma_motion_deg: float | str | None, frame_rate_hz: float | None
+    ) -> None:
+        auto = isinstance(sigma_motion_deg, str)
+        if auto and sigma_motion_deg != AUTO:
+            raise CoupledIKError(
+                f"{who}: sigma_motion_deg must be a number > 0, None or 'auto', "
+                f"got {sigma_motion_deg!r}"
+            )
+        if not auto and sigma_motion_deg is not None and not sigma_motion_deg > 0:
+            raise CoupledIKError(f"{who}: sigma_motion_deg must be > 0, None or 'auto'")
+        if frame_rate_hz is not None and not (frame_rate_hz > 0 and math.isfinite(frame_rate_hz)):
+            raise CoupledIKError(
+                f"{who}: frame_rate_hz must be > 0 and finite, or None; got {frame_rate_hz}"
+            )
+        self._motion_auto = auto
+        self._rate_given = frame_rate_hz is not None
+        self.frame_rate_hz = (
+            DEFAULT_FRAME_RATE_HZ if frame_rate_hz is None else float(frame_rate_hz)
+        )
+        self._set_motion_sigma(motion_sigma_deg(self.frame_rate_hz) if auto else sigma_motion_deg)
+
+    def _set_motion_sigma(self, sigma: float | None) -> None:
+        self.sigma_motion_deg = None if sigma is None else float(sigma)
+        self.w_motion = None if sigma is None else 1.0 / (sigma * _DEG) ** 2
+
+    def adapt_to_rate(self, rate_hz: float | None) -> None:
+        """The data's frame rate (Hz), from whoever knows it: adopted unless the solver was
+        given ``frame_rate_hz``; with ``sigma_motion_deg="auto"`` the temporal prior follows
+        (:func:`motion_sigma_deg`). None (rate unknown) changes nothing."""
+        if rate_hz is None or self._rate_given:
+            return
+        if not (rate_hz > 0 and math.isfinite(rate_hz)):
+            raise CoupledIKError(f"frame rate must be > 0 Hz and finite, got {rate_hz}")
+        self.frame_rate_hz = float(rate_hz)
+        if self._motion_auto:
+            self._set_motion_sigma(motion_sigma_deg(self.frame_rate_hz))
+            self._motion_prior_changed()
+
+    def _motion_prior_changed(self) -> None:
+        """Hook: the temporal prior's weight changed (a solver with cached weights resets)."""
+
 
 DEFAULT_SIGMA_ORIENTATION_DEG = 2.0
 """CoupledSolver's default uncertainty (deg) of the fingertip's rotation about its flexion axis,
@@ -259,7 +352,7 @@ class _HandRobots:
             robot.update_kinematics()
 
 
-class CoupledSolver(Solver):
+class CoupledSolver(RateScaledMotionPrior, Solver):
     """Fingertip-frame IK on a hand model with PlaCo: hard limits, soft PIP-DIP coupling.
 
     Args:
@@ -275,7 +368,11 @@ class CoupledSolver(Solver):
             ignores it.
         sigma_motion_deg: temporal prior (deg per frame) towards ``q0`` on warm starts (the
             previous frame's solution in a stream, the previous valid one after a gap); None
-            turns it off. Default :data:`DEFAULT_SIGMA_MOTION_DEG`.
+            turns it off. ``"auto"`` (default): :func:`motion_sigma_deg` of the frame rate, 5
+            deg at 100 frames/s (see :class:`RateScaledMotionPrior`).
+        frame_rate_hz: the data's frame rate (Hz) for ``"auto"``; None (default): 100 Hz
+            until :meth:`adapt_to_rate` is told the data's (Pipeline, compare and the command
+            line do, from the timestamps).
         position_huber: the Huber knee of the fingertip position residual, in units of
             ``sigma_position_mm`` (default :data:`DEFAULT_POSITION_HUBER`); None: Gaussian.
         regularization: weight of ``|q - q_rest|^2`` (1/rad^2), resolves what data leave free.
@@ -299,7 +396,8 @@ class CoupledSolver(Solver):
         sigma_orientation_deg: float = DEFAULT_SIGMA_ORIENTATION_DEG,
         sigma_yaw_deg: float = 30.0,
         sigma_roll_deg: float = 60.0,
-        sigma_motion_deg: float | None = DEFAULT_SIGMA_MOTION_DEG,
+        sigma_motion_deg: float | str | None = AUTO,
+        frame_rate_hz: float | None = None,
         position_huber: float | None = DEFAULT_POSITION_HUBER,
         regularization: float = 1e-6,
         max_iterations: int = 30,
@@ -315,8 +413,7 @@ class CoupledSolver(Solver):
         ):
             if not v > 0:
                 raise CoupledIKError(f"CoupledSolver: {arg} must be > 0, got {v}")
-        if sigma_motion_deg is not None and not sigma_motion_deg > 0:
-            raise CoupledIKError("CoupledSolver: sigma_motion_deg must be > 0 or None")
+        self._init_motion_prior("CoupledSolver", sigma_motion_deg, frame_rate_hz)
         if position_huber is not None and not (
             position_huber > 0 and math.isfinite(position_huber)
         ):
@@ -341,9 +438,11 @@ class CoupledSolver(Solver):
             1.0 / (sigma_yaw_deg * _DEG) ** 2,
             0.0 if math.isinf(sigma_roll_deg) else 1.0 / (sigma_roll_deg * _DEG) ** 2,
         )
-        self.w_motion = None if sigma_motion_deg is None else 1.0 / (sigma_motion_deg * _DEG) ** 2
         self.w_rest = float(regularization)
         self._build()
+
+    def _motion_prior_changed(self) -> None:
+        self._active = None  # the next _configure sets the joints tasks' weights again
 
     # -- problem construction --------------------------------------------------------------
     def _build(self) -> None:

@@ -59,11 +59,12 @@ from coupled_ik.ik.base import (
     whole_hand_branch_check,
 )
 from coupled_ik.ik.coupled import (
+    AUTO,
     DEFAULT_COUPLING,
     DEFAULT_POSITION_HUBER,
-    DEFAULT_SIGMA_MOTION_DEG,
     DEFAULT_SIGMA_ORIENTATION_DEG,
     Coupling,
+    RateScaledMotionPrior,
 )
 from coupled_ik.models import naming
 from coupled_ik.models.hand import HandModel
@@ -121,7 +122,7 @@ class StepProblem:
         return float(np.sum(self.w[m] * self.b[m] ** 2)) if m.any() else 0.0
 
 
-class QPSolver(Solver):
+class QPSolver(RateScaledMotionPrior, Solver):
     """CoupledSolver's MAP problem, formulated on Pinocchio Jacobians and solved with ProxQP.
 
     An independent cross-check of the PlaCo backend: same arguments, same answers (within the
@@ -142,8 +143,9 @@ class QPSolver(Solver):
             axis.
         sigma_yaw_deg: uncertainty (deg) about the yaw axis across the finger.
         sigma_roll_deg: uncertainty (deg) about the finger's long axis; ``math.inf`` ignores it.
-        sigma_motion_deg: temporal prior (deg per frame) towards ``q0`` on warm starts; None
-            turns it off. Default :data:`DEFAULT_SIGMA_MOTION_DEG`, as CoupledSolver.
+        sigma_motion_deg, frame_rate_hz: the temporal prior (deg per frame) towards ``q0`` on
+            warm starts, as CoupledSolver: None turns it off, ``"auto"`` (default) follows the
+            frame rate (:class:`~coupled_ik.ik.coupled.RateScaledMotionPrior`).
         position_huber: the fingertip position's Huber knee in units of
             ``sigma_position_mm``, as CoupledSolver; None: Gaussian.
         regularization: weight of ``|q - q_rest|^2`` (1/rad^2), ``q_rest = 0``.
@@ -181,7 +183,8 @@ class QPSolver(Solver):
         sigma_orientation_deg: float = DEFAULT_SIGMA_ORIENTATION_DEG,
         sigma_yaw_deg: float = 30.0,
         sigma_roll_deg: float = 60.0,
-        sigma_motion_deg: float | None = DEFAULT_SIGMA_MOTION_DEG,
+        sigma_motion_deg: float | str | None = AUTO,
+        frame_rate_hz: float | None = None,
         position_huber: float | None = DEFAULT_POSITION_HUBER,
         regularization: float = 1e-6,
         max_iterations: int = 30,
@@ -202,8 +205,7 @@ class QPSolver(Solver):
         ):
             if not v > 0:
                 raise CoupledIKError(f"QPSolver: {arg} must be > 0, got {v}")
-        if sigma_motion_deg is not None and not sigma_motion_deg > 0:
-            raise CoupledIKError("QPSolver: sigma_motion_deg must be > 0 or None")
+        self._init_motion_prior("QPSolver", sigma_motion_deg, frame_rate_hz)
         if coupling is not None and not isinstance(coupling, Coupling):
             raise CoupledIKError("QPSolver: coupling must be a Coupling or None")
         if max_iterations < 1 or not tolerance > 0 or regularization < 0:
@@ -247,7 +249,6 @@ class QPSolver(Solver):
             d: ("yaw", "flexion", "roll") if d == "thumb" else ("flexion", "yaw", "roll")
             for d in DIGITS
         }
-        self.w_motion = None if sigma_motion_deg is None else 1.0 / (sigma_motion_deg * _DEG) ** 2
         self.w_rest = float(regularization)
 
         n = len(hand.joint_names)

@@ -5,13 +5,13 @@
 #                      the system Python (with Debian's numpy 1: its binding crashes under
 #                      numpy 2, so it runs in its own process); pink and matplotlib from PyPI
 #                      into .venv (the project's `bench` extra)
-#   make bench         every benchmark at full size (25-40 min on 2 cores); results under
+#   make bench         every benchmark at full size (30-45 min on 2 cores); results under
 #                      benchmarks/results/
 #   make bench-quick   the same, small (a smoke run, minutes)
 #
 # A benchmark is a module benchmarks/<name>.py with a --quick option; add yours to BENCHMARKS.
 
-BENCHMARKS ?= speed stream_latency accuracy drift study_replica hand_origins
+BENCHMARKS ?= speed stream_latency accuracy drift study_replica hand_origins prior_grid
 KDL_PYTHON ?= /usr/bin/python3
 BENCH_STAMP := $(VENV)/.bench-installed
 

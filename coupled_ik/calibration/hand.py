@@ -29,7 +29,7 @@ free motion determines it to about a millimetre; along the finger (z) it trades 
 finger's length (a straight finger's tip sits at their sum), so about half the prior's SD is
 left there and the fit says so. Measured in ``benchmarks/hand_origins.py`` (8 simulated
 hands): with the base profile's origins 3 mm off per axis, the long fingers' joint RMSE is
-2.2-3.3 deg with the origins fitted, 5.3-8.8 with the factors alone and 1.5-2.9 with the
+2.2-3.2 deg with the origins fitted, 5.3-8.8 with the factors alone and 1.5-2.8 with the
 true model; with the origins right, fitting them costs 0.4-0.9 deg. That cost comes with
 the glove's sensor noise: on the default hand, noise-free glove angles give fitted offsets
 below 0.7 mm, 0.3 deg of noise moves them by about 1 mm dorsally and 1.5 mm proximally (the

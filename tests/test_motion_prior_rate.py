@@ -128,3 +128,18 @@ def test_pipeline_and_compare_tell_the_solver_the_recordings_rate(hand, recordin
     assert solver.sigma_motion_deg == pytest.approx(motion_sigma_deg(50.0))
     with pytest.raises(CoupledIKError, match="rate_hz"):
         Scenario("bad", sc.frames, rate_hz=-1.0)
+
+
+def test_solve_says_which_temporal_prior_it_applied(recording_50hz, tmp_path, capsys):
+    rec = recording_50hz.path
+    assert main(["solve", str(rec), "-o", str(tmp_path / "a.csv"), "--no-progress"]) == 0
+    assert (
+        "coupled solver, temporal prior 6.3 deg per frame at 50 frames/s" in capsys.readouterr().out
+    )
+    args = ["solve", str(rec), "-o", str(tmp_path / "b.csv"), "--no-progress"]
+    assert main([*args, "--sigma-motion-deg", "4"]) == 0
+    assert "temporal prior 4.0 deg per frame at 50 frames/s" in capsys.readouterr().out
+    assert main([*args, "--no-motion-prior"]) == 0
+    assert "coupled solver, temporal prior off" in capsys.readouterr().out
+    assert main([*args, "--solver", "dls"]) == 0
+    assert "(dls solver)" in capsys.readouterr().out

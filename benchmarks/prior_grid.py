@@ -234,6 +234,43 @@ def marginals(summary: list[dict]) -> dict[str, list[dict]]:
     return out
 
 
+def motion_by_rate(summary: list[dict], rates: list[float]) -> list[dict]:
+    """Per frame rate, the temporal prior (deg per frame) with the least ``all@rate`` score
+    among the points at the best coupling and orientation: the best grid value, and the
+    minimum of a parabola in log(sigma) through it and its two neighbours (where it has
+    both). Meaningful for ``--per-frame`` grids, where the value is the sigma per frame."""
+    out = []
+    for rate in rates:
+        key = f"rmse_all_deg@{rate:.3g}"
+        best = min(summary, key=lambda s: s[key])
+        line = sorted(
+            (
+                s
+                for s in summary
+                if (s[FACTORS[0]], s[FACTORS[2]]) == (best[FACTORS[0]], best[FACTORS[2]])
+            ),
+            key=lambda s: s[FACTORS[1]],
+        )
+        sig = [s[FACTORS[1]] for s in line]
+        y = [s[key] for s in line]
+        i = sig.index(best[FACTORS[1]])
+        fitted = None
+        if 0 < i < len(sig) - 1:
+            c = np.polyfit(np.log(sig[i - 1 : i + 2]), y[i - 1 : i + 2], 2)
+            if c[0] > 0:
+                fitted = float(np.exp(-c[1] / (2.0 * c[0])))
+        out.append(
+            {
+                "rate_hz": rate,
+                "best": sig[i],
+                "best_score": y[i],
+                "fitted": fitted,
+                "scores": dict(zip(sig, y)),
+            }
+        )
+    return out
+
+
 def _point_text(p) -> str:
     return f"coupling {p[0]:g}, motion {p[1]:g}, orientation {p[2]:g}"
 
@@ -317,6 +354,32 @@ def _markdown(data: dict) -> str:
     for i, x in enumerate(summary):
         if i < top or tuple(x[f] for f in FACTORS) == default:
             parts.append(line(i, x))
+    if data["motion_per_frame"] and len(data["rates_hz"]) > 1:
+        parts += [
+            "",
+            "## The best temporal prior per frame rate",
+            "",
+            "At the best coupling and orientation of each rate: the grid's best sigma per "
+            "frame, the minimum of a parabola in log(sigma) through it and its neighbours, "
+            "the default's law (`motion_sigma_deg`) and what 7 deg per frame (the default "
+            "until 2026-12-21) scores against the best.",
+            "",
+            "| frames/s | best sigma | its score | fitted optimum | the law "
+            "| 7 deg: score, vs best |",
+            "|---|---|---|---|---|---|",
+        ]
+        for r in motion_by_rate(summary, data["rates_hz"]):
+            fitted = "-" if r["fitted"] is None else f"{r['fitted']:.2f}"
+            seven = r["scores"].get(7.0)
+            at7 = (
+                "-"
+                if seven is None
+                else f"{seven:.3f}, {100 * (seven / r['best_score'] - 1):+.1f} %"
+            )
+            parts.append(
+                f"| {r['rate_hz']:.3g} | {r['best']:g} | {r['best_score']:.3f} | {fitted} | "
+                f"{motion_sigma_deg(r['rate_hz']):.2f} | {at7} |"
+            )
     parts += ["", "## Each factor's best over the other two", ""]
     for f, rows in data["marginals"].items():
         parts += [f"`{f}`:", "", "| value | best score | at (coupling, motion, orientation) |"]

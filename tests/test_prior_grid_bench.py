@@ -134,3 +134,26 @@ def test_scores_average_the_noise_levels_then_the_rates_and_the_verdict():
     m = prior_grid.marginals(summary)
     assert [r["value"] for r in m["coupling_sigma_deg"]] == [10.0, 15.0]
     assert m["sigma_orientation_deg"] == [{"value": 2.0, "best_score": 1.25, "at": list(a)}]
+
+
+def test_motion_by_rate_finds_the_best_sigma_per_rate_and_its_fitted_optimum():
+    summary = []
+    for rate, opt in ((33.3, 7.0), (100.0, 5.0)):
+        for sigma in (3.0, 4.0, 5.0, 6.0, 7.5, 9.0):
+            summary.append(
+                {
+                    "coupling_sigma_deg": 15.0,
+                    "sigma_motion_deg": sigma,
+                    "sigma_orientation_deg": 2.0,
+                    f"rmse_all_deg@{rate:.3g}": 1.0 + (math.log(sigma / opt)) ** 2,
+                }
+            )
+    # one summary row per point holds both rates' scores
+    merged = {}
+    for s in summary:
+        merged.setdefault(s["sigma_motion_deg"], {}).update(s)
+    rows = prior_grid.motion_by_rate(list(merged.values()), [33.3, 100.0])
+    assert [r["best"] for r in rows] == [7.5, 5.0]
+    assert rows[1]["fitted"] == pytest.approx(5.0, rel=1e-6)  # an exact parabola in log
+    assert rows[0]["fitted"] == pytest.approx(7.0, rel=1e-6)
+    assert rows[1]["scores"][5.0] == pytest.approx(1.0)

@@ -262,7 +262,7 @@ DEFAULT_SIGMA_ORIENTATION_DEG = 2.0
 """CoupledSolver's default uncertainty (deg) of the fingertip's rotation about its flexion axis,
 chosen by the orientation sweep of ``benchmarks/accuracy.py`` (``results/accuracy.md`` there:
 1.5 and 2 tie on sensor noise, 3 scores about 1 % worse; on the same session at 100 frames/s,
-``results/accuracy_100hz/``, 2 scores best and 1.5 and 3 are within 1 %; swept jointly with
+``results/accuracy_100hz/``, 2 scores best, 1.5 and 3 are 0.9 and 1.1 % worse; swept jointly with
 the coupling and the temporal prior, ``benchmarks/prior_grid.py``, 1.5 and 2 tie) and
 checked where the hand model and the glove are off: against 3 deg (the default until
 2026-12-21), the study replica's Phi_bent, Phi_MCP and Phi_PIP came out 0.1-0.2 deg lower and
@@ -291,11 +291,11 @@ temporal prior the rule picked sigma 10 deg (scale 0.5).
 The optimum is flat and moves with the other settings: since the orientation uncertainty went
 from 3 to 2 deg (:data:`DEFAULT_SIGMA_ORIENTATION_DEG`) the rule picks sigma 10 again at the
 accuracy benchmark's 33 frames/s (pooled PIP+DIP 1.23 vs 1.27 deg, worse on the decoupled
-posture: worst class 2.13 vs 1.95), while at 100 frames/s it picked sigma 20 over the plausible
-noise range, where 10, 15 and 20 scored within 1 % of each other
-(``benchmarks/results/accuracy.md``, ``accuracy_100hz/``). The study replica does not tell 10
-from 15 apart (every Phi within 0.03 deg, measured 2026-12-21), so the default stays at 15,
-between the two frame rates' picks. Swept jointly with the temporal prior and the orientation
+posture: worst class 2.13 vs 1.95), while at 100 frames/s over the plausible noise range the
+default has the best pooled score (1.19 deg) and the rule picks sigma 10 with scale 0.25 by
+its worst class (1.89 vs 1.92; ``benchmarks/results/accuracy.md``, ``accuracy_100hz/``). The
+study replica does not tell 10 from 15 apart (every Phi within 0.03 deg, measured
+2026-12-21), so the default stays at 15. Swept jointly with the temporal prior and the orientation
 at both rates (``benchmarks/results/prior_grid.md``), the defaults rank 3rd of 80 points, 0.2 %
 above the best (sigma 10 with orientation 1.5)."""
 

@@ -458,6 +458,9 @@ def test_stream_replay_matches_solve(tmp_path):
     assert np.all(np.isnan(got["index_distal_joint"][:2]))  # no posture before the first
     for summary in (r.stdout, expected.stdout):
         assert "glove angle outside the glove's joint limits: 3" in summary
+    # both applied the temporal prior of the recording's 50 frames/s
+    prior = "coupled solver, temporal prior 6.3 deg per frame at 50 frames/s"
+    assert prior in r.stderr and prior in expected.stdout
     ok = ref["valid"] == 1
     assert ok.sum() > 0.9 * len(rec)
     for name in HAND_JOINT_NAMES:

@@ -237,6 +237,20 @@ def make_solver(args: argparse.Namespace, hand, name: str | None = None):
     raise CoupledIKError(f"unknown solver {name!r}; valid: {', '.join(SOLVERS)}")
 
 
+def solver_text(solver) -> str:
+    """``coupled solver, temporal prior 7.2 deg per frame at 33.3 frames/s`` (the prior as it
+    is applied: it follows the data's frame rate unless given), or ``dls solver``."""
+    text = f"{solver.name} solver"
+    if not hasattr(solver, "frame_rate_hz"):
+        return text
+    if solver.sigma_motion_deg is None:
+        return text + ", temporal prior off"
+    return (
+        f"{text}, temporal prior {solver.sigma_motion_deg:.1f} deg per frame at "
+        f"{solver.frame_rate_hz:.3g} frames/s"
+    )
+
+
 def number_or_none(text: str, option: str) -> float | None:
     """An option's value that is a number or ``none`` (None); else a CoupledIKError naming
     the option."""

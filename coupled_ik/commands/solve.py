@@ -126,20 +126,6 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _solver_text(solver) -> str:
-    """``coupled solver, temporal prior 7.2 deg per frame at 33.3 frames/s`` (the prior as it
-    was applied: it follows the recording's frame rate unless given), or ``dls solver``."""
-    text = f"{solver.name} solver"
-    if not hasattr(solver, "frame_rate_hz"):
-        return text
-    if solver.sigma_motion_deg is None:
-        return text + ", temporal prior off"
-    return (
-        f"{text}, temporal prior {solver.sigma_motion_deg:.1f} deg per frame at "
-        f"{solver.frame_rate_hz:.3g} frames/s"
-    )
-
-
 def _solve_one(args, pipeline, rec_path: Path, out_path: Path, progress) -> None:
     from coupled_ik.recordings import read_recording, write_table
 
@@ -156,6 +142,6 @@ def _solve_one(args, pipeline, rec_path: Path, out_path: Path, progress) -> None
         jobs=args.jobs,
     )
     write_table(out_path, cols, inputs=[rec_path])
-    print(f"{rec_path} -> {out_path} ({_solver_text(pipeline.solver)})")
+    print(f"{rec_path} -> {out_path} ({common.solver_text(pipeline.solver)})")
     print("  " + summary.format().replace("\n", "\n  "))
     sys.stdout.flush()

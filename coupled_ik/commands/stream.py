@@ -445,7 +445,8 @@ def _stream(args, output, udp, source, ls: LiveSolver) -> tuple[int, CoupledIKEr
         with live.logs_to(status), live.stop_on_signals() as stop:
             source.open()
             target = "" if udp is None else f" -> udp {udp[0]}:{udp[1]}"
-            status.message(f"streaming {args.port}{target} (Ctrl-C to stop)")
+            solver = common.solver_text(pipeline.solver)
+            status.message(f"streaming {args.port}{target} ({solver}; Ctrl-C to stop)")
             received = live.RateMeter()
             cpu_start = time.process_time()  # every thread of the process, the reader's too
             t_end = None if args.duration is None else received.start + args.duration

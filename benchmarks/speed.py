@@ -60,6 +60,7 @@ from benchmarks.peers.pink_peer import PinkSolver, pink_available  # noqa: E402
 from benchmarks.scenarios import random_postures, stream_postures  # noqa: E402
 from coupled_ik.compare import AnalyticBatchRunner, Comparison, Scenario, compare  # noqa: E402
 from coupled_ik.ik import AnalyticFingerSolver, CoupledSolver, DLSSolver  # noqa: E402
+from coupled_ik.ik.coupled import orientation_layers  # noqa: E402
 from coupled_ik.ik.qp import QPSolver  # noqa: E402
 from coupled_ik.models.hand import HandModel  # noqa: E402
 from coupled_ik.pipeline import CHUNK_LEAD_IN, MIN_FRAMES_PER_JOB  # noqa: E402
@@ -420,11 +421,12 @@ def _whole_hand_qp(solver: CoupledSolver, frame):
         T = solver.T_world_palm @ frame[d]
         tip = naming.hand_tip_frame(d)
         ik.add_position_task(tip, T[:3, 3]).configure(f"{d}_p", "soft", solver.w_position)
-        flex, yaw = ("y", "x") if d == "thumb" else ("x", "y")
-        for axis, w in zip((flex, yaw, "z"), solver.w_axis):
+        letters = ("y", "x", "z") if d == "thumb" else ("x", "y", "z")  # flexion, yaw, roll
+        for axes, w in orientation_layers(solver.w_axis):
+            mask = "".join(letters[i] for i in axes)
             t = ik.add_orientation_task(tip, T[:3, :3])
-            t.mask.set_axises(axis, "local")
-            t.configure(f"{d}_o{axis}", "soft", w)
+            t.mask.set_axises(mask, "local")
+            t.configure(f"{d}_o{mask}", "soft", w)
     for f, r in solver.coupling.ratios().items() if solver.coupling else ():
         g = ik.add_gear_task()
         g.set_gear(naming.hand_joint(f, "distal"), naming.hand_joint(f, "middle"), r)

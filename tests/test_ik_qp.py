@@ -14,6 +14,7 @@ from coupled_ik.ik import CoupledSolver, Coupling
 from coupled_ik.ik import base as base_module
 from coupled_ik.ik import coupled as coupled_module
 from coupled_ik.ik.base import BRANCH_MARGIN
+from coupled_ik.ik.coupled import orientation_layers
 from coupled_ik.ik.qp import QPSolver
 from coupled_ik.models.hand import HandModel
 from coupled_ik.models.transforms import make_T
@@ -84,6 +85,49 @@ def test_same_answers_as_coupled_solver_on_noisy_targets(right_hand, coupling):
                 assert _diff_deg(a, b) < SAME_DEG
     assert finished >= 0.75 * compared
     assert qp_finished >= 0.75 * compared
+
+
+@pytest.mark.parametrize(
+    "weights",
+    [(820.0, 3.6, 0.9), (820.0, 3.6, 3.6), (820.0, 3.6, 0.0), (5.0, 5.0, 5.0), (1.0, 9.0, 4.0)],
+)
+def test_orientation_layers_sum_to_the_per_axis_weights(weights):
+    layers = orientation_layers(weights)
+    assert len(layers) == len({w for w in weights if w > 0})  # a task per distinct weight
+    assert all(w > 0 for _, w in layers)
+    for axis, w in enumerate(weights):
+        assert sum(lw for axes, lw in layers if axis in axes) == pytest.approx(w, rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    "sigmas, tasks",
+    [
+        ({}, 2),  # the defaults: yaw and roll alike share the full-orientation task
+        ({"sigma_roll_deg": 60.0}, 3),
+        ({"sigma_roll_deg": math.inf}, 2),  # flexion and yaw, roll ignored
+        ({"sigma_orientation_deg": 30.0}, 1),  # all three alike: one task
+    ],
+    ids=["defaults", "three-sigmas", "no-roll", "one-sigma"],
+)
+def test_the_orientation_tasks_are_the_per_axis_objective(right_hand, sigmas, tasks):
+    # CoupledSolver lays the per-axis orientation terms on the fewest PlaCo tasks; QPSolver
+    # writes one row per axis. Both must find the same optimum on noisy targets (where the
+    # axes' weights matter), converged tightly, whatever the layering.
+    placo = CoupledSolver(
+        right_hand, coupling=None, sigma_motion_deg=None, tolerance=1e-7, **sigmas
+    )
+    qp = QPSolver(right_hand, coupling=None, sigma_motion_deg=None, **sigmas)
+    for d in ("index", "thumb"):
+        assert len(placo._ori_tasks[d]) == tasks
+    rng = np.random.default_rng(31)
+    compared = 0
+    for q in sample_unique_postures(right_hand, 6, seed=32):
+        targets = _noisy(right_hand.fingertip_frames(q), rng, sigma_m=0.001, sigma_rad=0.05)
+        a, b = placo.solve(targets, q), qp.solve(targets, q)
+        if a.converged and b.converged:
+            compared += 1
+            assert _diff_deg(a, b) < 0.01
+    assert compared >= 4
 
 
 @pytest.mark.parametrize("backend", ["placo", "proxqp"])

@@ -60,8 +60,9 @@ def test_quick_run_profiles_the_coupled_solver(quick_run):
     assert prof["qp_steps (PlaCo ik.solve)"] < prof["total"]
     assert prof["iterations_per_frame"] >= 1
     steps = {r["problem"]: r for r in data["coupled_what_if_bare_step"]}
-    assert [steps[d]["tasks"] for d in ("index", "thumb")] == [6, 5]
-    assert steps["whole hand, one QP (20 joints)"]["tasks"] == 25
+    # position, orientation (two tasks: yaw and roll alike), coupling (not the thumb), prior
+    assert [steps[d]["tasks"] for d in ("index", "thumb")] == [5, 4]
+    assert steps["whole hand, one QP (20 joints)"]["tasks"] == 20
     assert prof["digit_steps_per_frame"] >= prof["iterations_per_frame"]
     assert prof["batch path (solve_trajectory), total"] > 0
     floor = data["coupled_what_if_placo_floor"]

@@ -17,9 +17,11 @@ position_huber``, 1.345 by default, the textbook constant), reweighted the same 
 that the hand cannot reach (glove slip, a mount that moved on the pad, a hand model off by a few
 mm) pulls less, and its orientation keeps its say.
 
-The orientation about the fingertip's flexion axis is trusted most, yaw less (the glove's split
-joint sits proximal of the MCP and cannot follow the finger's yaw) and roll about the finger's
-long axis least. Weights are inverse variances: every knob has a unit.
+The orientation about the fingertip's flexion axis is trusted most, yaw (the glove's split joint
+sits proximal of the MCP and cannot follow the finger's yaw) and roll about the finger's long axis
+much less. Weights are inverse variances: every knob has a unit. The per-axis terms are laid on
+the fewest PlaCo orientation tasks (:func:`orientation_layers`): with the defaults, one on all
+three axes at the yaw's weight and one on the flexion axis for the rest of its weight.
 """
 
 from __future__ import annotations
@@ -269,6 +271,45 @@ checked where the hand model and the glove are off: against 3 deg (the default u
 Phi_DIP 0.1 deg higher, and the hand-sizing benchmark's joint RMSE 0.05-0.4 deg lower; 1.5
 deg made the study's Phi_DIP worse (p 0.05)."""
 
+DEFAULT_SIGMA_YAW_DEG = 30.0
+"""CoupledSolver's default uncertainty (deg) of the fingertip's yaw (about the axis across the
+finger that is not its flexion axis): the glove's split joint sits proximal of the MCP and
+cannot follow the finger's yaw."""
+
+DEFAULT_SIGMA_ROLL_DEG = DEFAULT_SIGMA_YAW_DEG
+"""CoupledSolver's default uncertainty (deg) of the fingertip's roll about its long axis: the
+yaw's, so the two share one PlaCo task (:func:`orientation_layers`; a task less per digit: 8 %
+less time per frame on exact targets, 5 % with the defaults, in a same-process comparison on
+the speed benchmark's clean stream). The accuracy session cannot tell roll sigmas apart: in
+``benchmarks/prior_grid.py``'s scoring at the default point (2026-12-21), a roll sigma of 30 deg
+scored 1.516, 60 deg (the default until then) 1.518 and ignoring roll (``math.inf``) 1.518 deg
+of all-joint RMSE; yaw and roll together at 20, 30 and 45 deg 1.515, 1.516 and 1.519."""
+
+AXIS_LABELS = ("flexion", "yaw", "roll")
+"""The fingertip's local axes of the orientation term, in the order of the ``sigma_*_deg``."""
+
+
+def orientation_layers(weights: tuple[float, float, float]) -> list[tuple[tuple[int, ...], float]]:
+    """The fewest PlaCo orientation tasks whose sum is ``sum_axis w_axis e_axis^2``.
+
+    ``weights``: per local axis (flexion, yaw, roll) the inverse variance ``w_axis`` (0: the
+    axis is ignored). An orientation task masked to a set of axes costs its weight times the
+    sum of their squared errors, so the weights are laid in layers: the smallest positive
+    weight on every axis that has one, the next level's excess on the axes that reach it, and
+    so on; equal weights share a task. One task per distinct positive weight: with yaw and roll
+    alike, a full-orientation task and a flexion task (each task costs a Jacobian per QP step).
+
+    Returns:
+        ``[(axes, weight)]``, axes as indices into ``weights``, weights > 0.
+    """
+    levels = sorted({w for w in weights if w > 0})
+    layers, below = [], 0.0
+    for level in levels:
+        layers.append((tuple(i for i, w in enumerate(weights) if w >= level), level - below))
+        below = level
+    return layers
+
+
 DEFAULT_TOLERANCE = 1e-3
 """CoupledSolver's default step tolerance (rad on the largest joint step of a digit)."""
 
@@ -366,9 +407,11 @@ class CoupledSolver(RateScaledMotionPrior, Solver):
         sigma_orientation_deg: uncertainty (deg) of the rotation about the fingertip's flexion
             axis (its pitch), the best-measured part of the orientation; default
             :data:`DEFAULT_SIGMA_ORIENTATION_DEG`.
-        sigma_yaw_deg: uncertainty (deg) about the remaining axis across the finger (yaw).
+        sigma_yaw_deg: uncertainty (deg) about the remaining axis across the finger (yaw);
+            default :data:`DEFAULT_SIGMA_YAW_DEG`.
         sigma_roll_deg: uncertainty (deg) about the finger's own long axis; ``math.inf``
-            ignores it.
+            ignores it; default :data:`DEFAULT_SIGMA_ROLL_DEG` (the yaw's: equal sigmas share
+            a PlaCo task, see :func:`orientation_layers`).
         sigma_motion_deg: temporal prior (deg per frame) towards ``q0`` on warm starts (the
             previous frame's solution in a stream, the previous valid one after a gap); None
             turns it off. ``"auto"`` (default): :func:`motion_sigma_deg` of the frame rate, 5
@@ -397,8 +440,8 @@ class CoupledSolver(RateScaledMotionPrior, Solver):
         *,
         sigma_position_mm: float = 1.0,
         sigma_orientation_deg: float = DEFAULT_SIGMA_ORIENTATION_DEG,
-        sigma_yaw_deg: float = 30.0,
-        sigma_roll_deg: float = 60.0,
+        sigma_yaw_deg: float = DEFAULT_SIGMA_YAW_DEG,
+        sigma_roll_deg: float = DEFAULT_SIGMA_ROLL_DEG,
         sigma_motion_deg: float | str | None = AUTO,
         frame_rate_hz: float | None = None,
         position_huber: float | None = DEFAULT_POSITION_HUBER,
@@ -502,6 +545,8 @@ class CoupledSolver(RateScaledMotionPrior, Solver):
 
         self._pos_tasks: dict[str, placo.PositionTask] = {}
         self._ori_tasks: dict[str, list[placo.OrientationTask]] = {}
+        self._ori_weights: dict[str, list[tuple[str, float]]] = {}  # per task: name, weight
+        layers = orientation_layers(self.w_axis)
         for d in DIGITS:
             ik = self._iks[d]
             frame = naming.hand_tip_frame(d)
@@ -509,14 +554,17 @@ class CoupledSolver(RateScaledMotionPrior, Solver):
             pt.configure(f"{d}_position", "soft", 0.0)
             self._pos_tasks[d] = pt
             # Local axes of the fingertip frame: flexion axis, yaw axis, long axis (z).
-            flex, yaw = ("y", "x") if d == "thumb" else ("x", "y")
-            tasks = []
-            for axis, label in zip((flex, yaw, "z"), ("flexion", "yaw", "roll")):
+            letters = ("y", "x", "z") if d == "thumb" else ("x", "y", "z")
+            tasks, weights = [], []
+            for axes, w in layers:
+                name = f"{d}_orientation_" + "+".join(AXIS_LABELS[i] for i in axes)
                 ot = ik.add_orientation_task(frame, np.eye(3))
-                ot.mask.set_axises(axis, "local")
-                ot.configure(f"{d}_orientation_{label}", "soft", 0.0)
+                ot.mask.set_axises("".join(letters[i] for i in axes), "local")
+                ot.configure(name, "soft", 0.0)
                 tasks.append(ot)
+                weights.append((name, w))
             self._ori_tasks[d] = tasks
+            self._ori_weights[d] = weights
 
         self._gear_tasks: dict[str, placo.GearTask] = {}
         index = hand.joint_names.index
@@ -596,10 +644,8 @@ class CoupledSolver(RateScaledMotionPrior, Solver):
         for d in DIGITS:
             on = d in digits
             self._pos_tasks[d].configure(f"{d}_position", "soft", self.w_position if on else 0.0)
-            for t, w, label in zip(self._ori_tasks[d], self.w_axis, ("flexion", "yaw", "roll")):
-                t.configure(
-                    f"{d}_orientation_{label}", "soft", w if (on and with_orientation) else 0.0
-                )
+            for t, (name, w) in zip(self._ori_tasks[d], self._ori_weights[d]):
+                t.configure(name, "soft", w if (on and with_orientation) else 0.0)
             self._priors[d].configure(
                 f"{d}_prior", "soft", self.w_motion if motion else self.w_rest
             )

@@ -336,13 +336,24 @@ class SolverRunner:
             if targets is not None:
                 self._solve(solver, scenario, i, targets, prev if warm else None, uses_readings)
         clock = time.perf_counter
+        span = 1  # frame intervals since the last solution (> 1 after invalid frames)
         for i, targets in enumerate(scenario.frames):
             if targets is None:
+                if prev is not None:
+                    span += 1
                 continue
             q0 = prev if warm else None
+            spanning = warm and span != 1
+            if spanning:  # the first frame after a gap: the temporal prior spans it
+                solver.set_prior_span(span)
             t0 = clock()
-            sol = self._solve(solver, scenario, i, targets, q0, uses_readings)
+            try:
+                sol = self._solve(solver, scenario, i, targets, q0, uses_readings)
+            finally:
+                if spanning:
+                    solver.set_prior_span(1)
             times[i] = clock() - t0
+            span = 1
             q_out[i] = sol.q_array
             conv[i] = sol.converged
             iters[i] = sol.iterations

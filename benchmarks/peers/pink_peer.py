@@ -200,7 +200,8 @@ class PinkSolver(RateScaledMotionPrior, Solver):
         ).cost
 
     def _motion_prior_changed(self) -> None:
-        self.motion_task.cost = 1.0 / (self.sigma_motion_deg * _DEG)
+        if self.motion_task is not None:  # 1/sigma (1/rad), the prior's span included
+            self.motion_task.cost = math.sqrt(self.w_motion)
 
     def _full(self, qvec: np.ndarray) -> np.ndarray:
         q = self._q_full.copy()

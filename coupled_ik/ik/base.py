@@ -142,6 +142,15 @@ class Solver(abc.ABC):
         others ignore it."""
         del rate_hz  # nothing here follows the rate
 
+    def set_prior_span(self, frames: int) -> None:
+        """The frame intervals between ``q0`` and the next solves' frames (1: consecutive
+        frames; ``k + 1`` after ``k`` invalid frames), told by whoever solves a sequence
+        (:meth:`solve_trajectory`, :class:`~coupled_ik.pipeline.FrameStream`). A temporal
+        prior widens across a gap
+        (:meth:`~coupled_ik.ik.coupled.RateScaledMotionPrior.set_prior_span`); solvers
+        without one ignore it."""
+        del frames  # no temporal prior here
+
     @abc.abstractmethod
     def solve(
         self, targets: Targets, q0: Mapping[str, float] | np.ndarray | None = None
@@ -177,9 +186,20 @@ class Solver(abc.ABC):
                 warm.gap()
                 yield None
                 continue
-            sol = self.solve(targets, warm.guess())
+            sol = self._solve_warm(targets, warm)
             warm.update(sol.q_array)
             yield sol
+
+    def _solve_warm(self, targets: Targets, warm: WarmStart) -> Solution:
+        """``solve`` from the warm start's guess; on the first frame after a gap, with the
+        temporal prior spanning it (:meth:`set_prior_span`), set back to 1 after."""
+        if warm.span == 1:
+            return self.solve(targets, warm.guess())
+        self.set_prior_span(warm.span)
+        try:
+            return self.solve(targets, warm.guess())
+        finally:
+            self.set_prior_span(1)
 
     def solve_trajectory(
         self,
@@ -215,7 +235,7 @@ class Solver(abc.ABC):
             if not valid[i]:
                 warm.gap()
             else:
-                sol = self.solve({d: targets[d][i] for d in digits}, warm.guess())
+                sol = self._solve_warm({d: targets[d][i] for d in digits}, warm)
                 warm.update(sol.q_array)
                 out.q[i] = sol.q_array
                 out.converged[i] = sol.converged
@@ -430,6 +450,9 @@ class WarmStart:
         self.predict = predict
         self.prev = None if q0 is None else hand.vector(q0)
         self.before = None
+        self.span = 1
+        """Frame intervals from the last solution to the next frame: 1, or ``k + 1`` after
+        ``k`` invalid frames (for :meth:`Solver.set_prior_span`)."""
 
     def guess(self) -> np.ndarray | None:
         if self.predict and self.prev is not None and self.before is not None:
@@ -438,9 +461,13 @@ class WarmStart:
 
     def update(self, q: np.ndarray) -> None:
         self.before, self.prev = self.prev, q
+        self.span = 1
 
     def gap(self) -> None:
         self.before = None
+        if self.prev is not None:  # (before any solution there is no prior to widen)
+            self.span += 1
 
     def reset(self) -> None:
         self.prev = self.before = None
+        self.span = 1

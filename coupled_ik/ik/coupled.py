@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import time
 from collections.abc import Mapping
 
@@ -234,6 +235,7 @@ class RateScaledMotionPrior:
             )
         self._motion_auto = auto
         self._rate_given = frame_rate_hz is not None
+        self.prior_span = 1
         self.frame_rate_hz = (
             DEFAULT_FRAME_RATE_HZ if frame_rate_hz is None else float(frame_rate_hz)
         )
@@ -241,7 +243,34 @@ class RateScaledMotionPrior:
 
     def _set_motion_sigma(self, sigma: float | None) -> None:
         self.sigma_motion_deg = None if sigma is None else float(sigma)
+        self._set_w_motion()
+
+    def _set_w_motion(self) -> None:
+        sigma = self.sigma_motion_deg
+        if sigma is not None and self.prior_span != 1:
+            sigma *= self.span_factor(self.prior_span)
         self.w_motion = None if sigma is None else 1.0 / (sigma * _DEG) ** 2
+
+    def span_factor(self, frames: int) -> float:
+        """How much wider the temporal prior is across ``frames`` frame intervals than across
+        one: ``frames ** (1/3)``, the law of :func:`motion_sigma_deg` (the best sigma per
+        frame grows as the frame interval to the power 1/3)."""
+        return frames**MOTION_RATE_EXPONENT
+
+    def set_prior_span(self, frames: int) -> None:
+        """The frame intervals between ``q0`` and the frames the next solves get: 1 (default)
+        for consecutive frames, ``k + 1`` after ``k`` invalid frames (``q0`` is then the last
+        valid frame's solution). The temporal prior widens to span them (:meth:`span_factor`),
+        ``sigma_motion_deg`` (per frame) stays. The batch path and streams set it per frame
+        (:class:`~coupled_ik.ik.base.WarmStart` counts the gap) and set it back to 1."""
+        if isinstance(frames, bool) or not isinstance(frames, numbers.Integral) or frames < 1:
+            raise CoupledIKError(f"prior span: a whole number of frames >= 1, got {frames!r}")
+        if frames == self.prior_span:
+            return
+        self.prior_span = int(frames)
+        if self.sigma_motion_deg is not None:
+            self._set_w_motion()
+            self._motion_prior_changed()
 
     def adapt_to_rate(self, rate_hz: float | None) -> None:
         """The data's frame rate (Hz), from whoever knows it: adopted unless the solver was
@@ -926,7 +955,16 @@ class CoupledSolver(RateScaledMotionPrior, Solver):
                 if guess is not None and not at_state:
                     guess = clip(guess, lower, upper)
                 frame_targets = dict(zip(digits, wanted[i]))
-                out.iterations[i], done[i] = self._solve_q(frame_targets, guess, False, at_state)
+                span = warm.span  # > 1 on the first frame after a gap: the prior spans it
+                if span != 1:
+                    self.set_prior_span(span)
+                try:
+                    out.iterations[i], done[i] = self._solve_q(
+                        frame_targets, guess, False, at_state
+                    )
+                finally:
+                    if span != 1:
+                        self.set_prior_span(1)
                 q = last = self._get_q()
                 warm.update(q)
                 out.q[i] = q

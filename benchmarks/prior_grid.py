@@ -52,6 +52,7 @@ from coupled_ik.ik.coupled import (  # noqa: E402
     DEFAULT_COUPLING,
     DEFAULT_SIGMA_MOTION_DEG,
     DEFAULT_SIGMA_ORIENTATION_DEG,
+    DEFAULT_SIGMA_ROLL_DEG,
 )
 from coupled_ik.models.naming import DIGITS  # noqa: E402
 from coupled_ik.parallel import can_fork  # noqa: E402
@@ -66,6 +67,9 @@ ORIENTATION_SIGMAS_DEG = (1.5, 2.0, 3.0, 4.0)
 """The grid's orientation uncertainties (``sigma_orientation_deg``, deg)."""
 TIE = 0.01
 """Scores within this fraction of the grid's best are a tie (the defaults stand)."""
+ROLL_CHECK_DEG = (60.0, math.inf)
+"""Roll sigmas (deg; inf: roll ignored) scored at the default point against the default's
+(``DEFAULT_SIGMA_ROLL_DEG``, the yaw's: then yaw and roll share a PlaCo task)."""
 FACTORS = ("coupling_sigma_deg", "sigma_motion_deg", "sigma_orientation_deg")
 
 SIZES = {
@@ -109,9 +113,15 @@ def grid_points(size: dict) -> list[tuple[float, float, float]]:
     return list(itertools.product(size["coupling"], size["motion"], size["orientation"]))
 
 
-def solver_for(point: tuple[float, float, float], rate_hz: float = 100.0, per_frame=False):
+def solver_for(
+    point: tuple[float, float, float],
+    rate_hz: float = 100.0,
+    per_frame=False,
+    roll: float = DEFAULT_SIGMA_ROLL_DEG,
+):
     """A factory of CoupledSolver at a grid point for data at ``rate_hz`` (the coupling: the
-    default's with the point's sigma; the temporal prior: :func:`motion_at`)."""
+    default's with the point's sigma; the temporal prior: :func:`motion_at`; ``roll``: the
+    roll sigma, deg)."""
     c_sigma, motion, orientation = point
     motion = motion_at(motion, rate_hz, per_frame)
     coupling = Coupling(
@@ -121,11 +131,17 @@ def solver_for(point: tuple[float, float, float], rate_hz: float = 100.0, per_fr
         scale=DEFAULT_COUPLING.scale,
     )
     return lambda h: CoupledSolver(
-        h, coupling=coupling, sigma_motion_deg=motion, sigma_orientation_deg=orientation
+        h,
+        coupling=coupling,
+        sigma_motion_deg=motion,
+        sigma_orientation_deg=orientation,
+        sigma_roll_deg=roll,
     )
 
 
-def _run_point(point: tuple[float, float, float]) -> list[dict]:
+def _run_point(
+    point: tuple[float, float, float], roll: float = DEFAULT_SIGMA_ROLL_DEG
+) -> list[dict]:
     """Rows of one grid point: per frame rate and noise level, the session's errors."""
     rig, session, scenarios = _SHARED["rig"], _SHARED["session"], _SHARED["scenarios"]
     hand = rig.hand
@@ -133,7 +149,7 @@ def _run_point(point: tuple[float, float, float]) -> list[dict]:
     for (step, noise), sc in scenarios.items():
         masks = accuracy.class_masks(hand, session, step)
         rate = float(session.motion.rate / step)
-        factory = solver_for(point, rate, _SHARED["per_frame"])
+        factory = solver_for(point, rate, _SHARED["per_frame"], roll)
         table = compare(hand, {"grid": factory}, [sc])
         res = table.results[("grid", sc.name)]
         no_tips = np.full((len(sc.q_true), len(DIGITS)), np.nan)  # joint errors only
@@ -380,6 +396,25 @@ def _markdown(data: dict) -> str:
                 f"| {r['rate_hz']:.3g} | {r['best']:g} | {r['best_score']:.3f} | {fitted} | "
                 f"{motion_sigma_deg(r['rate_hz']):.2f} | {at7} |"
             )
+    if data.get("roll_check"):
+        default_roll = data["roll_check"][0]
+        parts += [
+            "",
+            "## The roll axis at the defaults",
+            "",
+            "The fingertip's roll about its long axis is trusted to `sigma_roll_deg`: by "
+            f"default {default_roll['sigma_roll_deg']:g} deg, the yaw's (then yaw and roll "
+            "share one PlaCo task). The default point's score with other roll sigmas:",
+            "",
+            "| sigma_roll_deg | score | vs the default |",
+            "|---|---|---|",
+        ]
+        for r in data["roll_check"]:
+            rel = 100 * (r["score"] / default_roll["score"] - 1)
+            roll = r["sigma_roll_deg"]
+            label = "roll ignored" if roll is None else f"{roll:g}"
+            label += " (default)" if r is default_roll else ""
+            parts.append(f"| {label} | {r['score']:.4f} | {rel:+.2f} % |")
     parts += ["", "## Each factor's best over the other two", ""]
     for f, rows in data["marginals"].items():
         parts += [f"`{f}`:", "", "| value | best score | at (coupling, motion, orientation) |"]
@@ -465,9 +500,26 @@ def run(argv: list[str] | None = None) -> dict:
             for p in points:
                 rows += _run_point(p)
                 bar.update(1)
+    # the roll axis at the defaults (not in --per-frame grids: no default point there)
+    roll_check = []
+    if not args.per_frame:
+        scores = {DEFAULT_SIGMA_ROLL_DEG: None}
+        for roll in ROLL_CHECK_DEG:
+            scores[roll] = summarize(_run_point(default_point(), roll))[0]["score"]
+        roll_check = [  # (None: roll ignored, math.inf, which JSON has not)
+            {"sigma_roll_deg": None if math.isinf(r) else r, "score": x} for r, x in scores.items()
+        ]
     _SHARED = None
     rows.sort(key=lambda r: tuple(r[f] for f in FACTORS) + (r["rate_hz"], r["noise_deg"]))
     summary = summarize(rows)
+    if roll_check:
+        at_default = [s for s in summary if tuple(s[f] for f in FACTORS) == default_point()]
+        if at_default:
+            roll_check[0]["score"] = at_default[0]["score"]
+        else:  # the default point is not in this grid: score it here
+            _SHARED = {"rig": rig, "session": session, "scenarios": scenarios, "per_frame": False}
+            roll_check[0]["score"] = summarize(_run_point(default_point()))[0]["score"]
+            _SHARED = None
     data = {
         "command": "python -m benchmarks.prior_grid" + (" " + " ".join(argv) if argv else ""),
         "date": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
@@ -480,6 +532,7 @@ def run(argv: list[str] | None = None) -> dict:
         # per frame, the defaults (which follow the rate) are no grid point
         "verdict": verdict(summary, None if args.per_frame else default_point()),
         "marginals": marginals(summary),
+        "roll_check": roll_check,
         "summary": summary,
         "rows": rows,
     }

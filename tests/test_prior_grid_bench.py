@@ -15,7 +15,7 @@ sys.path.insert(0, str(ROOT))
 
 from benchmarks import accuracy, prior_grid  # noqa: E402
 from coupled_ik.compare import compare  # noqa: E402
-from coupled_ik.ik import CoupledSolver  # noqa: E402
+from coupled_ik.ik import DEFAULT_SIGMA_ROLL_DEG, CoupledSolver  # noqa: E402
 
 QUICK = prior_grid.SIZES["quick"]
 
@@ -48,6 +48,23 @@ def test_every_point_rate_and_noise_level_once_and_the_files(runs):
     assert "## Verdict" in md and "(defaults) |" in md
     for f in prior_grid.FACTORS:
         assert f"`{f}`:" in md
+
+
+def test_the_roll_check_scores_the_default_point_with_other_roll_sigmas(runs):
+    d, data = runs[2]
+    check = data["roll_check"]
+    rolls = [r["sigma_roll_deg"] for r in check]
+    assert rolls == [DEFAULT_SIGMA_ROLL_DEG, 60.0, None]  # None: roll ignored
+    default = next(
+        s
+        for s in data["summary"]
+        if tuple(s[f] for f in prior_grid.FACTORS) == prior_grid.default_point()
+    )
+    assert check[0]["score"] == default["score"]
+    # a roll sigma changes the answers (a little: the session cannot tell them apart)
+    assert check[1]["score"] != check[0]["score"] != check[2]["score"]
+    assert abs(check[1]["score"] / check[0]["score"] - 1) < 0.02
+    assert "## The roll axis at the defaults" in (d / "prior_grid_quick.md").read_text()
 
 
 def test_worker_processes_give_the_same_numbers(runs):

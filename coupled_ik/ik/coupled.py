@@ -310,10 +310,10 @@ DEFAULT_SIGMA_ROLL_DEG = DEFAULT_SIGMA_YAW_DEG
 yaw's, so the two share one PlaCo task (:func:`orientation_layers`; a task less per digit:
 6-8 % less time per frame on exact targets, 5 % with the defaults and with pink's estimator,
 against the three tasks of before in the same process, interleaved, on the speed benchmark's
-streams). The accuracy session cannot tell roll sigmas apart: in
-``benchmarks/prior_grid.py``'s scoring at the default point (2026-12-21), a roll sigma of 30 deg
-scored 1.516, 60 deg (the default until then) 1.518 and ignoring roll (``math.inf``) 1.518 deg
-of all-joint RMSE; yaw and roll together at 20, 30 and 45 deg 1.515, 1.516 and 1.519."""
+streams). The accuracy session cannot tell roll sigmas apart: ``benchmarks/prior_grid.py``
+scores the default point with a roll sigma of 30 deg (1.516 deg of all-joint RMSE), 60 (the
+default until 2026-12-21; 1.518) and with roll ignored (``math.inf``; 1.518): its ``roll
+check`` (``results/prior_grid.md``)."""
 
 AXIS_LABELS = ("flexion", "yaw", "roll")
 """The fingertip's local axes of the orientation term, in the order of the ``sigma_*_deg``."""

@@ -259,11 +259,15 @@ def test_joint_blocks_as_slices_only_where_contiguous():
         np.testing.assert_array_equal(q[got], q[idx])
 
 
-def test_solution_quality_matches_the_fk_of_its_joints(right_hand):
-    # CoupledSolver computes a Solution's fingertip errors from its robots, on lists: they must
-    # be tip_errors of the model's FK at the solution, for the same targets.
+@pytest.mark.parametrize("sigmas", [{}, {"sigma_roll_deg": math.inf}], ids=["tasks", "frames"])
+def test_solution_quality_matches_the_fk_of_its_joints(right_hand, sigmas):
+    # CoupledSolver computes a Solution's fingertip errors from its PlaCo tasks (the position
+    # task and the full-orientation one) or, without a full-orientation task (roll ignored),
+    # from its robots' frames on lists: either must be tip_errors of the model's FK at the
+    # solution, for the same targets.
     rng = np.random.default_rng(5)
-    solver = CoupledSolver(right_hand)
+    solver = CoupledSolver(right_hand, **sigmas)
+    assert (solver._full_orientation is None) == bool(sigmas)
     for q in sample_unique_postures(right_hand, 4, seed=6):
         exact = right_hand.fingertip_frames(q)
         targets = {

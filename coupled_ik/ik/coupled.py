@@ -577,6 +577,10 @@ class CoupledSolver(RateScaledMotionPrior, Solver):
         self._ori_tasks: dict[str, list[placo.OrientationTask]] = {}
         self._ori_weights: dict[str, list[tuple[str, float]]] = {}  # per task: name, weight
         layers = orientation_layers(self.w_axis)
+        # the layer on all three axes (its error is the geodesic angle), None without one
+        self._full_orientation = next(
+            (k for k, (axes, _) in enumerate(layers) if len(axes) == 3), None
+        )
         for d in DIGITS:
             ik = self._iks[d]
             frame = naming.hand_tip_frame(d)
@@ -776,8 +780,20 @@ class CoupledSolver(RateScaledMotionPrior, Solver):
         return n, tuple(step[4] for step, _ in active)
 
     def _quality_from_robot(self, qvec, targets):
-        # The robot's kinematics are current after the last step: read the frames from it.
+        # The robot's kinematics are current after the last step, and the tasks hold this
+        # frame's targets: each digit's position task's error is the fingertip's distance,
+        # its full-orientation task's (where the orientation has one) the geodesic angle
+        # |log3(R*^T R)|, computed by PlaCo (a third of the time of the same from the frames).
         pos, rot = {}, {}
+        if self._full_orientation is not None:
+            k = self._full_orientation
+            for d in targets:
+                p, o = self._pos_tasks[d], self._ori_tasks[d][k]
+                p.update()
+                o.update()
+                pos[d] = p.error_norm()
+                rot[d] = o.error_norm()
+            return pos, rot, self._at_limits(qvec)
         palm = self._T_palm_world
         for d, T in targets.items():
             get, frame = self._tip_getters[d]
@@ -795,10 +811,13 @@ class CoupledSolver(RateScaledMotionPrior, Solver):
                 - 1.0
             ) * 0.5  # fmt: skip
             rot[d] = math.acos(1.0 if c > 1.0 else -1.0 if c < -1.0 else c)
+        return pos, rot, self._at_limits(qvec)
+
+    def _at_limits(self, qvec: np.ndarray) -> tuple[str, ...]:
+        """The joints within 1e-6 rad of a limit."""
         mask = (qvec <= self._near_lower) | (qvec >= self._near_upper)
         names = self.hand.joint_names
-        lim = tuple(names[i] for i in np.flatnonzero(mask)) if mask.any() else ()
-        return pos, rot, lim
+        return tuple(names[i] for i in np.flatnonzero(mask)) if mask.any() else ()
 
     def _cost_from_robot(self, targets, q_prior: np.ndarray | None) -> float:
         """The objective at the robot's current (updated) configuration."""

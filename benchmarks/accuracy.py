@@ -487,6 +487,17 @@ def selected_errors(
     return row
 
 
+def noise_seeds(noise: Sequence[float], seed: int = 0) -> dict[float, int]:
+    """The noise seed of each level as this benchmark draws it: ``seed + 100`` + the level's
+    index in :data:`NOISE_LEVELS_DEG` (levels outside it after those), so that other benchmarks
+    on this session see the same noise."""
+    levels = NOISE_LEVELS_DEG
+    return {
+        n: seed + 100 + (levels.index(n) if n in levels else len(levels) + k)
+        for k, n in enumerate(noise)
+    }
+
+
 # -- running ------------------------------------------------------------------------------------
 def run_methods(rig, session, scenarios, size, seed, with_kdl, bar):
     """Main table rows (per method and noise level, pooled) and per-class rows."""

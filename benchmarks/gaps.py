@@ -26,10 +26,7 @@ on through the warm starts (the RMSE over every other valid frame is reported to
 
 from __future__ import annotations
 
-import argparse
 import datetime as _dt
-import multiprocessing as mp
-import os
 import sys
 import time
 from pathlib import Path
@@ -40,11 +37,15 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks import accuracy  # noqa: E402
-from benchmarks.meta import machine_text, write_report  # noqa: E402
+from benchmarks.meta import (  # noqa: E402
+    forked_rows,
+    machine_text,
+    worker_parser,
+    write_report,
+)
 from coupled_ik.compare import Scenario, compare  # noqa: E402
 from coupled_ik.ik import CoupledSolver  # noqa: E402
 from coupled_ik.ik.coupled import MOTION_RATE_EXPONENT  # noqa: E402
-from coupled_ik.parallel import can_fork  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -274,15 +275,7 @@ def _markdown(data: dict) -> str:
 
 def run(argv: list[str] | None = None) -> dict:
     global _SHARED
-    ap = argparse.ArgumentParser(
-        prog="python -m benchmarks.gaps", description=(__doc__ or "").split("\n")[0]
-    )
-    ap.add_argument("--quick", action="store_true", help="small sizes (a smoke run)")
-    ap.add_argument("--out", type=Path, default=RESULTS, help="results folder")
-    ap.add_argument(
-        "--jobs", type=int, default=os.cpu_count() or 1, help="worker processes (default: cores)"
-    )
-    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap = worker_parser("python -m benchmarks.gaps", __doc__, RESULTS)
     ap.add_argument("--every", type=float, default=None, help="seconds between gaps")
     ap.add_argument("--after", type=int, default=None, help="valid frames scored after a gap")
     args = ap.parse_args(argv)
@@ -297,35 +290,22 @@ def run(argv: list[str] | None = None) -> dict:
         if args.after < 1:
             ap.error("--after must be >= 1")
         size["after"] = args.after
-    from tqdm import tqdm
-
     t0 = time.perf_counter()
     rig = accuracy.Rig()
     session = accuracy.build_session(rig.hand, size["session"], seed=0)
-    levels = accuracy.NOISE_LEVELS_DEG
+    seeds = accuracy.noise_seeds(size["noise"])
     scenarios = {}
     for step in size["steps"]:
-        for k, n in enumerate(size["noise"]):
-            seed = 100 + (levels.index(n) if n in levels else len(levels) + k)
-            sc = rig.scenario(session, n, step, seed)
+        for n in size["noise"]:
+            sc = rig.scenario(session, n, step, seeds[n])
             rate = float(session.motion.rate / step)
             length = gap_pattern(len(sc), rate, size["gaps"], size["every_s"])
             length[~sc.valid] = 0  # (the glove's own invalid frames: none in this session)
             scenarios[(rate, n)] = (gapped(sc, length), length, after_gaps(length, size["after"]))
     _SHARED = {"hand": rig.hand, "scenarios": scenarios}
-    rules = list(RULES)
-    jobs = min(args.jobs, len(rules)) if can_fork() else 1
-    rows: list[dict] = []
-    with tqdm(total=len(rules), desc="gap rules", unit="rule", disable=args.no_progress) as bar:
-        if jobs > 1:
-            with mp.get_context("fork").Pool(jobs) as pool:
-                for r in pool.imap_unordered(_run_rule, rules):
-                    rows += r
-                    bar.update(1)
-        else:
-            for rule in rules:
-                rows += _run_rule(rule)
-                bar.update(1)
+    rows, jobs = forked_rows(
+        _run_rule, list(RULES), args.jobs, "gap rules", "rule", not args.no_progress
+    )
     _SHARED = None
     rows.sort(key=lambda r: (r["rule"], r["rate_hz"], r["noise_deg"], r["gap_frames"]))
     summary = summarize(rows, size["gaps"])

@@ -120,3 +120,46 @@ def write_report(out_dir: Path, name: str, data: dict, markdown: str) -> None:
         with atomic_open(out_dir / f"{name}{suffix}") as f:
             f.write(text)
     print(markdown)
+
+
+def forked_rows(fn, items, jobs: int, desc: str, unit: str, progress: bool = True):
+    """``fn(item)`` (a list of rows) for every item, concatenated in completion order: in up to
+    ``jobs`` forked worker processes (which inherit the caller's module state, such as a
+    benchmark's shared scenarios), or in this process where there is one job or the platform
+    cannot fork; with a progress bar. Returns ``(rows, jobs used)``."""
+    import multiprocessing as mp
+
+    from tqdm import tqdm
+
+    from coupled_ik.parallel import can_fork
+
+    items = list(items)
+    jobs = min(jobs, len(items)) if can_fork() else 1
+    rows: list = []
+    with tqdm(total=len(items), desc=desc, unit=unit, disable=not progress) as bar:
+        if jobs > 1:
+            with mp.get_context("fork").Pool(jobs) as pool:
+                for r in pool.imap_unordered(fn, items):
+                    rows += r
+                    bar.update(1)
+        else:
+            for item in items:
+                rows += fn(item)
+                bar.update(1)
+    return rows, max(jobs, 1)
+
+
+def worker_parser(prog: str, doc: str | None, out: Path):
+    """An argument parser with the options of a benchmark that runs in worker processes:
+    ``--quick``, ``--out`` (default ``out``), ``--jobs`` (default: one per core) and
+    ``--no-progress``; its description is the first line of ``doc``."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog=prog, description=(doc or "").split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="small sizes (a smoke run)")
+    ap.add_argument("--out", type=Path, default=out, help="results folder")
+    ap.add_argument(
+        "--jobs", type=int, default=os.cpu_count() or 1, help="worker processes (default: cores)"
+    )
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return ap

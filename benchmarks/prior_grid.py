@@ -29,12 +29,9 @@ metrics: see that module's docstring) at two frame rates, and says where the def
 
 from __future__ import annotations
 
-import argparse
 import datetime as _dt
 import itertools
 import math
-import multiprocessing as mp
-import os
 import sys
 import time
 from pathlib import Path
@@ -45,7 +42,12 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks import accuracy  # noqa: E402
-from benchmarks.meta import machine_text, write_report  # noqa: E402
+from benchmarks.meta import (  # noqa: E402
+    forked_rows,
+    machine_text,
+    worker_parser,
+    write_report,
+)
 from coupled_ik.compare import compare  # noqa: E402
 from coupled_ik.ik import CoupledSolver, Coupling, motion_sigma_deg  # noqa: E402
 from coupled_ik.ik.coupled import (  # noqa: E402
@@ -55,7 +57,6 @@ from coupled_ik.ik.coupled import (  # noqa: E402
     DEFAULT_SIGMA_ROLL_DEG,
 )
 from coupled_ik.models.naming import DIGITS  # noqa: E402
-from coupled_ik.parallel import can_fork  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -428,15 +429,7 @@ def _markdown(data: dict) -> str:
 
 def run(argv: list[str] | None = None) -> dict:
     global _SHARED
-    ap = argparse.ArgumentParser(
-        prog="python -m benchmarks.prior_grid", description=(__doc__ or "").split("\n")[0]
-    )
-    ap.add_argument("--quick", action="store_true", help="small sizes (a smoke run)")
-    ap.add_argument("--out", type=Path, default=RESULTS, help="results folder")
-    ap.add_argument(
-        "--jobs", type=int, default=os.cpu_count() or 1, help="worker processes (default: cores)"
-    )
-    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap = worker_parser("python -m benchmarks.prior_grid", __doc__, RESULTS)
     ap.add_argument(
         "--rate", type=float, default=None, help="the session's frame rate, Hz (default 100)"
     )
@@ -470,36 +463,19 @@ def run(argv: list[str] | None = None) -> dict:
         if not args.rate > 0:
             ap.error("--rate must be > 0")
         size["session"] = {**size["session"], "rate": args.rate}
-    from tqdm import tqdm
-
     t0 = time.perf_counter()
     rig = accuracy.Rig()
     session = accuracy.build_session(rig.hand, size["session"], seed=0)
-    # the accuracy benchmark's noise seeds: seed + 100 + the level's index in its sweep
-    levels = accuracy.NOISE_LEVELS_DEG
-    seeds = {
-        n: 100 + (levels.index(n) if n in levels else len(levels) + k)
-        for k, n in enumerate(size["noise"])
-    }
+    seeds = accuracy.noise_seeds(size["noise"])
     scenarios = {
         (step, n): rig.scenario(session, n, step, seeds[n])
         for step in size["steps"]
         for n in size["noise"]
     }
     _SHARED = {"rig": rig, "session": session, "scenarios": scenarios, "per_frame": args.per_frame}
-    points = grid_points(size)
-    jobs = min(args.jobs, len(points)) if can_fork() else 1
-    rows: list[dict] = []
-    with tqdm(total=len(points), desc="prior grid", unit="point", disable=args.no_progress) as bar:
-        if jobs > 1:
-            with mp.get_context("fork").Pool(jobs) as pool:
-                for r in pool.imap_unordered(_run_point, points):
-                    rows += r
-                    bar.update(1)
-        else:
-            for p in points:
-                rows += _run_point(p)
-                bar.update(1)
+    rows, jobs = forked_rows(
+        _run_point, grid_points(size), args.jobs, "prior grid", "point", not args.no_progress
+    )
     # the roll axis at the defaults (not in --per-frame grids: no default point there)
     roll_check = []
     if not args.per_frame:

@@ -311,8 +311,8 @@ yaw's, so the two share one PlaCo task (:func:`orientation_layers`; a task less 
 6-8 % less time per frame on exact targets, 5 % with the defaults and with pink's estimator,
 against the three tasks of before in the same process, interleaved, on the speed benchmark's
 streams). The accuracy session cannot tell roll sigmas apart: ``benchmarks/prior_grid.py``
-scores the default point with a roll sigma of 30 deg (1.516 deg of all-joint RMSE), 60 (the
-default until 2026-12-21; 1.518) and with roll ignored (``math.inf``; 1.518): its ``roll
+scores the default point with a roll sigma of 30 deg (1.5164 deg of all-joint RMSE), 60 (the
+default until 2026-12-21; 1.5175) and with roll ignored (``math.inf``; 1.5179): its ``roll
 check`` (``results/prior_grid.md``)."""
 
 AXIS_LABELS = ("flexion", "yaw", "roll")

@@ -184,9 +184,9 @@ def motion_sigma_deg(rate_hz: float) -> float:
     Measured by ``benchmarks/prior_grid.py`` (``results/prior_grid_motion_by_rate.md``): the
     accuracy benchmark's session simulated at 400 frames/s and solved at 25-400 frames/s, the
     least all-joint RMSE over the plausible sensor noise (0.25-1 deg) is at 8.4, 7.2, 6.7,
-    5.2, 4.0 and 3.3 deg per frame at 25, 33, 50, 100, 200 and 400 frames/s: a power law of
+    5.2, 3.9 and 3.3 deg per frame at 25, 33, 50, 100, 200 and 400 frames/s: a power law of
     exponent -0.34 through 5.2 deg at 100 Hz. A fixed 7 deg (the default until 2026-12-21,
-    tuned at 33 frames/s) scores 4 % worse at 100 frames/s and 20 % worse at 400.
+    tuned at 33 frames/s) scores 3.5 % worse at 100 frames/s and 20 % worse at 400.
     """
     if not (rate_hz > 0 and math.isfinite(rate_hz)):
         raise CoupledIKError(f"frame rate must be > 0 Hz and finite, got {rate_hz}")

@@ -26,7 +26,6 @@ on through the warm starts (the RMSE over every other valid frame is reported to
 
 from __future__ import annotations
 
-import datetime as _dt
 import sys
 import time
 from pathlib import Path
@@ -39,8 +38,8 @@ if __package__ in (None, ""):
 from benchmarks import accuracy  # noqa: E402
 from benchmarks.meta import (  # noqa: E402
     forked_rows,
-    machine_text,
     worker_parser,
+    worker_run_header,
     write_report,
 )
 from coupled_ik.compare import Scenario, compare  # noqa: E402
@@ -310,11 +309,7 @@ def run(argv: list[str] | None = None) -> dict:
     rows.sort(key=lambda r: (r["rule"], r["rate_hz"], r["noise_deg"], r["gap_frames"]))
     summary = summarize(rows, size["gaps"])
     data = {
-        "command": "python -m benchmarks.gaps" + (" " + " ".join(argv) if argv else ""),
-        "date": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
-        "machine": machine_text(),
-        "run_time_s": time.perf_counter() - t0,
-        "jobs": jobs,
+        **worker_run_header("gaps", argv, t0, jobs),
         "settings": {k: list(v) if isinstance(v, tuple) else v for k, v in size.items()},
         "rates_hz": sorted({r["rate_hz"] for r in rows}),
         "rules": {k: v for k, v in RULES.items()},

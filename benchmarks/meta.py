@@ -163,3 +163,19 @@ def worker_parser(prog: str, doc: str | None, out: Path):
     )
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     return ap
+
+
+def worker_run_header(module: str, argv, started: float, jobs: int) -> dict:
+    """The head of a worker benchmark's results: its command line (``python -m benchmarks.<module>``
+    and ``argv``), the date (UTC), the machine, the run time since ``perf_counter() ==
+    started`` and the worker processes."""
+    import datetime as _dt
+    import time
+
+    return {
+        "command": f"python -m benchmarks.{module}" + (" " + " ".join(argv) if argv else ""),
+        "date": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        "machine": machine_text(),
+        "run_time_s": time.perf_counter() - started,
+        "jobs": jobs,
+    }

@@ -29,7 +29,6 @@ metrics: see that module's docstring) at two frame rates, and says where the def
 
 from __future__ import annotations
 
-import datetime as _dt
 import itertools
 import math
 import sys
@@ -44,8 +43,8 @@ if __package__ in (None, ""):
 from benchmarks import accuracy  # noqa: E402
 from benchmarks.meta import (  # noqa: E402
     forked_rows,
-    machine_text,
     worker_parser,
+    worker_run_header,
     write_report,
 )
 from coupled_ik.compare import compare  # noqa: E402
@@ -497,11 +496,7 @@ def run(argv: list[str] | None = None) -> dict:
             roll_check[0]["score"] = summarize(_run_point(default_point()))[0]["score"]
             _SHARED = None
     data = {
-        "command": "python -m benchmarks.prior_grid" + (" " + " ".join(argv) if argv else ""),
-        "date": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
-        "machine": machine_text(),
-        "run_time_s": time.perf_counter() - t0,
-        "jobs": jobs,
+        **worker_run_header("prior_grid", argv, t0, jobs),
         "motion_per_frame": args.per_frame,
         "settings": {k: list(v) if isinstance(v, tuple) else v for k, v in size.items()},
         "rates_hz": sorted({r["rate_hz"] for r in rows}),

@@ -343,15 +343,11 @@ class SolverRunner:
                     span += 1
                 continue
             q0 = prev if warm else None
-            spanning = warm and span != 1
-            if spanning:  # the first frame after a gap: the temporal prior spans it
-                solver.set_prior_span(span)
             t0 = clock()
-            try:
-                sol = self._solve(solver, scenario, i, targets, q0, uses_readings)
-            finally:
-                if spanning:
-                    solver.set_prior_span(1)
+            # (on the first frame after a gap the temporal prior spans it)
+            sol = solver.with_prior_span(
+                span if warm else 1, self._solve, solver, scenario, i, targets, q0, uses_readings
+            )
             times[i] = clock() - t0
             span = 1
             q_out[i] = sol.q_array

@@ -570,18 +570,12 @@ class FrameStream:
 
     def step(self, readings: Mapping[str, float]) -> Solution:
         tracker = self.pipeline.alignment_tracker
-        span = self.warm.span  # > 1 after a gap: the temporal prior spans it
-        solver = self.pipeline.solver
-        if span != 1:
-            solver.set_prior_span(span)
-        try:
-            if tracker is None:
-                sol = self.pipeline.solve_frame(readings, self.warm.guess(), self.digits)
-            else:
-                sol = self._step_tracked(readings, tracker)
-        finally:
-            if span != 1:
-                solver.set_prior_span(1)
+        if tracker is None:
+            step = self.pipeline.solve_frame, readings, self.warm.guess(), self.digits
+        else:
+            step = self._step_tracked, readings, tracker
+        # (warm.span > 1 on the first frame after a gap: the temporal prior spans it)
+        sol = self.pipeline.solver.with_prior_span(self.warm.span, *step)
         self.warm.update(sol.q_array)
         self.solved += 1
         return sol

@@ -151,6 +151,18 @@ class Solver(abc.ABC):
         without one ignore it."""
         del frames  # no temporal prior here
 
+    def with_prior_span(self, frames: int, fn: Callable, *args):
+        """``fn(*args)`` with the temporal prior spanning ``frames`` frame intervals
+        (:meth:`set_prior_span`), set back to 1 after; with 1, simply ``fn(*args)``. What a
+        sequence's first frame after a gap is solved with."""
+        if frames == 1:
+            return fn(*args)
+        self.set_prior_span(frames)
+        try:
+            return fn(*args)
+        finally:
+            self.set_prior_span(1)
+
     @abc.abstractmethod
     def solve(
         self, targets: Targets, q0: Mapping[str, float] | np.ndarray | None = None
@@ -186,20 +198,9 @@ class Solver(abc.ABC):
                 warm.gap()
                 yield None
                 continue
-            sol = self._solve_warm(targets, warm)
+            sol = self.with_prior_span(warm.span, self.solve, targets, warm.guess())
             warm.update(sol.q_array)
             yield sol
-
-    def _solve_warm(self, targets: Targets, warm: WarmStart) -> Solution:
-        """``solve`` from the warm start's guess; on the first frame after a gap, with the
-        temporal prior spanning it (:meth:`set_prior_span`), set back to 1 after."""
-        if warm.span == 1:
-            return self.solve(targets, warm.guess())
-        self.set_prior_span(warm.span)
-        try:
-            return self.solve(targets, warm.guess())
-        finally:
-            self.set_prior_span(1)
 
     def solve_trajectory(
         self,
@@ -235,7 +236,8 @@ class Solver(abc.ABC):
             if not valid[i]:
                 warm.gap()
             else:
-                sol = self._solve_warm({d: targets[d][i] for d in digits}, warm)
+                frame = {d: targets[d][i] for d in digits}
+                sol = self.with_prior_span(warm.span, self.solve, frame, warm.guess())
                 warm.update(sol.q_array)
                 out.q[i] = sol.q_array
                 out.converged[i] = sol.converged

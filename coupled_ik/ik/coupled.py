@@ -783,7 +783,7 @@ class CoupledSolver(RateScaledMotionPrior, Solver):
         # The robot's kinematics are current after the last step, and the tasks hold this
         # frame's targets: each digit's position task's error is the fingertip's distance,
         # its full-orientation task's (where the orientation has one) the geodesic angle
-        # |log3(R*^T R)|, computed by PlaCo (a third of the time of the same from the frames).
+        # |log3(R*^T R)|, computed by PlaCo (half the time of the same from the frames).
         pos, rot = {}, {}
         if self._full_orientation is not None:
             k = self._full_orientation
@@ -975,16 +975,10 @@ class CoupledSolver(RateScaledMotionPrior, Solver):
                 if guess is not None and not at_state:
                     guess = clip(guess, lower, upper)
                 frame_targets = dict(zip(digits, wanted[i]))
-                span = warm.span  # > 1 on the first frame after a gap: the prior spans it
-                if span != 1:
-                    self.set_prior_span(span)
-                try:
-                    out.iterations[i], done[i] = self._solve_q(
-                        frame_targets, guess, False, at_state
-                    )
-                finally:
-                    if span != 1:
-                        self.set_prior_span(1)
+                # (warm.span > 1 on the first frame after a gap: the prior spans it)
+                out.iterations[i], done[i] = self.with_prior_span(
+                    warm.span, self._solve_q, frame_targets, guess, False, at_state
+                )
                 q = last = self._get_q()
                 warm.update(q)
                 out.q[i] = q

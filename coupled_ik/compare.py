@@ -63,7 +63,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from coupled_ik.errors import CoupledIKError
-from coupled_ik.ik.base import Solver, Targets
+from coupled_ik.ik.base import Solver, Targets, WarmStart
 from coupled_ik.models import naming
 from coupled_ik.models.hand import HandModel
 from coupled_ik.models.naming import DIGITS, HAND_JOINT_KINDS
@@ -329,31 +329,34 @@ class SolverRunner:
         conv = np.zeros(n, dtype=bool)
         iters = np.zeros(n, dtype=np.int64)
         uses_readings = getattr(solver, "uses_readings", False) and scenario.readings is not None
-        warm = scenario.mode == "stream"
+        # streams: the last solution as the warm start, the frame intervals it spans counted
+        stream = scenario.mode == "stream"
+        warm = WarmStart(hand, scenario.q0) if stream else None
         solver.adapt_to_rate(scenario.rate_hz)
-        prev = None if scenario.q0 is None else np.asarray(scenario.q0, dtype=float)
         for i, targets in enumerate(scenario.frames[: self.warmup_frames]):
             if targets is not None:
-                self._solve(solver, scenario, i, targets, prev if warm else None, uses_readings)
+                q0 = warm.guess() if stream else None
+                self._solve(solver, scenario, i, targets, q0, uses_readings)
         clock = time.perf_counter
-        span = 1  # frame intervals since the last solution (> 1 after invalid frames)
         for i, targets in enumerate(scenario.frames):
             if targets is None:
-                if prev is not None:
-                    span += 1
+                if stream:
+                    warm.gap()
                 continue
-            q0 = prev if warm else None
             t0 = clock()
-            # (on the first frame after a gap the temporal prior spans it)
-            sol = solver.with_prior_span(
-                span if warm else 1, self._solve, solver, scenario, i, targets, q0, uses_readings
-            )
+            if stream:  # (on the first frame after a gap the temporal prior spans it)
+                sol = solver.with_prior_span(
+                    warm.span, self._solve, solver, scenario, i, targets, warm.guess(),
+                    uses_readings,
+                )  # fmt: skip
+            else:
+                sol = self._solve(solver, scenario, i, targets, None, uses_readings)
             times[i] = clock() - t0
-            span = 1
+            if stream:
+                warm.update(sol.q_array)
             q_out[i] = sol.q_array
             conv[i] = sol.converged
             iters[i] = sol.iterations
-            prev = sol.q_array
         return RunResult(q_out, times, conv, iters, timing="per frame")
 
     @staticmethod

@@ -14,7 +14,7 @@ from coupled_ik.ik import adaptive_use as adaptive
 from coupled_ik.ik.batched import BACKENDS
 from coupled_ik.io.exports.formats import EXPORT_FORMATS, default_output, write_export
 from coupled_ik.io.exports.rosbag import check_bag_path
-from coupled_ik.io.recordings import is_user_column, read_recording, timing_warnings, write_table
+from coupled_ik.io.recordings import is_user_column, read_recording, timing_warnings
 from coupled_ik.io.table_write import check_output
 from coupled_ik.pipeline.batch import Pipeline
 from coupled_ik.pipeline.inputs import output_folder
@@ -314,9 +314,10 @@ def _solve_one(args, pipeline, rec_path: Path, out_path: Path, progress) -> int:
         pipeline.alignment_tracker = common.make_tracker(
             args, pipeline.T_palm_glove, rec.frame_rate or 100.0
         )
-    learned, auto = "", adaptive.learned_from_args(args)
+    fit, auto = None, adaptive.learned_from_args(args)
     if auto:  # --noise auto, --coupling auto: learned from this recording first
-        pipeline, learned = adaptive.fit_pipeline(pipeline, rec, auto)
+        fit = adaptive.fit_pipeline(pipeline, rec, auto)
+        pipeline = fit.pipeline
     cols, summary = pipeline.solve_recording(
         rec,
         progress=progress,
@@ -324,6 +325,8 @@ def _solve_one(args, pipeline, rec_path: Path, out_path: Path, progress) -> int:
         label=rec_path.name,
         jobs=args.jobs,
     )
+    summary.estimator = adaptive.used(pipeline, rec.frame_rate, fit)
+    summary.learn_elapsed = fit.seconds if fit is not None else 0.0
     if summary.valid and summary.converged < CONVERGED_FRACTION * summary.valid:
         warnings.append(
             f"only {summary.converged} of {summary.valid} solved frames converged: the "
@@ -338,12 +341,10 @@ def _solve_one(args, pipeline, rec_path: Path, out_path: Path, progress) -> int:
         clash = [name for name in user if name in cols]
         if clash:
             raise CoupledIKError(f"{rec_path}: user column {clash[0]!r} is an output column")
-        write_table(out_path, {**cols, **user}, inputs=[rec_path])
+        adaptive.write_solved(out_path, {**cols, **user}, summary.estimator, inputs=[rec_path])
         what = common.solver_text(pipeline.solver, rec.frame_rate)
     print(f"{rec_path} -> {out_path} ({what})")
     print("  " + summary.format().replace("\n", "\n  "))
-    if learned:
-        print(f"  learned from the recording: {learned}")
     for text in warnings:
         print(f"  warning: {text}")
     sys.stdout.flush()

@@ -5,10 +5,14 @@ carries (:class:`RunningNoise`); on the command line, ``solve --noise auto`` and
 
 from __future__ import annotations
 
+import json
+import math
+import os
 import time
 from collections import deque
 from collections.abc import Iterable, Mapping
-from typing import Any
+from pathlib import Path
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -22,12 +26,16 @@ from coupled_ik.ik.adaptive import (
     LEARN_FRAMES,
     LEARNABLE,
     adapt,
+    learning_frames,
     residuals,
 )
 from coupled_ik.ik.estimator import Estimator
+from coupled_ik.io.atomic import write_text_atomic
+from coupled_ik.io.table_write import check_output, write_table
 from coupled_ik.models.hand import HandModel
 from coupled_ik.naming import LONG_FINGERS
 from coupled_ik.pipeline.batch import Pipeline
+from coupled_ik.pipeline.summary import estimator_text
 
 
 class RunningNoise:
@@ -104,31 +112,169 @@ def learned_from_args(args: Any) -> tuple[str, ...]:
     return tuple(k for k in ("noise", "coupling") if getattr(args, k, None) == "auto")
 
 
+ESTIMATOR_KEY = "coupled_ik.estimator"
+"""The key of :func:`used`'s record in a Parquet output's key-value metadata (JSON)."""
+ESTIMATOR_SUFFIX = ".estimator.json"
+"""A CSV output's sidecar with :func:`used`'s record, ``<output>.estimator.json``: written
+where something was learned from the recording (``--noise auto``, ``--coupling auto``)."""
+
+
+def _sigma(x: float | None) -> float | None:
+    """A sigma for JSON: None where it is infinite or absent (the term is not used)."""
+    return None if x is None or math.isinf(x) else float(x)
+
+
+def estimator_record(
+    est: Estimator, learned: Iterable[str] = (), rate_hz: float | None = None
+) -> dict[str, Any]:
+    """An estimator's values with their units (the names say them: mm, deg, deg per frame)
+    and, per group (``noise``, ``coupling``, ``temporal_prior``), whether it was learned from
+    the data (:data:`~coupled_ik.ik.adaptive.LEARNABLE`) or given: a JSON-able dict, the
+    read-back of what a solve used. None (JSON null) for an infinite sigma or an absent
+    term: an ignored orientation axis, a finger without coupling, the temporal prior off."""
+    learned = set(learned)
+    c = est.coupling
+    coupling = None
+    if c is not None:
+        ratios, sigmas = c.ratios(), c.sigmas()
+        coupling = {
+            "learned": "coupling" in learned,
+            "robust": c.robust,
+            "scale": float(c.scale),
+            "fingers": {
+                f: {"ratio": ratios[f], "sigma_deg": _sigma(sigmas[f])} for f in LONG_FINGERS
+            },
+        }
+    return {
+        "noise": {
+            "learned": "noise" in learned,
+            "sigma_position_mm": float(est.sigma_position_mm),
+            "position_huber": est.position_huber,
+            "sigma_orientation_deg": _sigma(est.sigma_orientation_deg),
+            "sigma_yaw_deg": _sigma(est.sigma_yaw_deg),
+            "sigma_roll_deg": _sigma(est.sigma_roll_deg),
+        },
+        "coupling": coupling,
+        "temporal_prior": {
+            "learned": "motion" in learned,
+            "sigma_deg_per_frame": _sigma(est.motion_sigma(rate_hz)),
+            "frame_rate_hz": est.rate_hz(rate_hz),
+        },
+    }
+
+
+def used(pipeline: Any, rate_hz: float | None = None, fit: Fit | None = None) -> dict[str, Any]:
+    """What solves a recording in ``pipeline``: the solver, the backend that runs it and, for
+    a solver with an estimator, :func:`estimator_record` of it at the data's ``rate_hz``,
+    with what ``fit`` (:func:`fit_pipeline`) learned and from how many frames. The record
+    in a Parquet output's metadata (:data:`ESTIMATOR_KEY`), a CSV output's sidecar
+    (:data:`ESTIMATOR_SUFFIX`), a batch's manifest and solve's summary."""
+    frame_by_frame = pipeline.alignment_tracker is not None or getattr(
+        pipeline.solver, "uses_readings", False
+    )
+    ran = pipeline.solver if frame_by_frame else pipeline.batch_solver
+    out: dict[str, Any] = {
+        "format": 1,
+        "solver": pipeline.solver.name,
+        "backend": "batched" if ran.name == "batched" else "placo",
+    }
+    est = getattr(pipeline.solver, "estimator", None)
+    if est is not None:
+        out.update(estimator_record(est, fit.learned if fit else (), rate_hz))
+    if fit is not None and fit.learned:
+        out["learned_from"] = {"frames": fit.frames, "solves": fit.solves}
+    return out
+
+
+def sidecar_path(output: str | os.PathLike[str]) -> Path:
+    """A CSV output's estimator sidecar, ``<output>.estimator.json`` (:data:`ESTIMATOR_SUFFIX`)."""
+    output = Path(output)
+    return output.with_name(output.name + ESTIMATOR_SUFFIX)
+
+
+def write_solved(
+    path: str | os.PathLike[str],
+    columns: Mapping[str, Any],
+    record: dict[str, Any],
+    inputs: Iterable[str | os.PathLike[str]] = (),
+) -> Path:
+    """Write a solved table (:func:`~coupled_ik.io.table_write.write_table`) with what solved
+    it (:func:`used`'s ``record``): a Parquet file in its key-value metadata
+    (:data:`ESTIMATOR_KEY`, JSON), a CSV file in a sidecar (:func:`sidecar_path`, written
+    atomically after the table) where something was learned from the recording, since the
+    command line does not say it then. A sidecar of an earlier run is removed first: one
+    left beside a CSV always describes it."""
+    path = check_output(path, inputs=inputs)
+    text = json.dumps(record, sort_keys=True)
+    parquet = path.suffix.lower() == ".parquet"
+    sidecar = sidecar_path(path)
+    if sidecar.is_file():
+        sidecar.unlink()
+    write_table(path, columns, inputs=inputs, metadata={ESTIMATOR_KEY: text} if parquet else None)
+    if not parquet and "learned_from" in record:
+        write_text_atomic(sidecar, json.dumps(record, indent=2, sort_keys=True) + "\n")
+    return path
+
+
+def read_used(path: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """What solved an output (:func:`used`'s record): a Parquet file's metadata, a CSV
+    file's sidecar; None where it has none."""
+    path = Path(path)
+    if path.suffix.lower() == ".parquet":
+        import pyarrow.parquet as pq  # lazy: pyarrow stays off the start-up path
+
+        meta = pq.read_schema(path).metadata or {}
+        text = meta.get(ESTIMATOR_KEY.encode())
+        return None if text is None else json.loads(text)
+    sidecar = sidecar_path(path)
+    return json.loads(sidecar.read_text()) if sidecar.is_file() else None
+
+
 def describe(est: Estimator, learned: Iterable[str] = LEARNABLE) -> str:
-    """The learned values of ``est``, with their units, for a summary."""
-    parts = []
-    if "noise" in learned:
-        parts.append(
-            f"noise: fingertip position {est.sigma_position_mm:.2f} mm, orientation "
-            f"{est.sigma_orientation_deg:.2f} (flexion) / {est.sigma_yaw_deg:.2f} (yaw) / "
-            f"{est.sigma_roll_deg:.2f} (roll) deg"
-        )
-    if "coupling" in learned and est.coupling is not None:
-        c = est.coupling
-        each = ", ".join(
-            f"{f} {c.ratios()[f]:.2f} +- {c.sigmas()[f]:.1f} deg" for f in LONG_FINGERS
-        )
-        parts.append(f"coupling DIP = r PIP, r +- spread: {each}")
-    if "motion" in learned:
-        parts.append(f"temporal prior {est.motion_sigma():.2f} deg per frame")
-    return "; ".join(parts)
+    """The values of ``est`` that ``learned`` names, with their units, for a summary."""
+    learned = tuple(learned)
+    return estimator_text(estimator_record(est, learned), learned)
 
 
-def fit_pipeline(pipeline: Any, rec: Any, learn: Iterable[str]):
+def like(solver: Any, estimator: Estimator) -> Any:
+    """A solver of ``solver``'s type and settings (iteration cap, tolerances; the batched
+    backend's kernel, chunks and lead-in) on another ``estimator``."""
+    kw = {
+        "estimator": estimator,
+        "max_iterations": solver.max_iterations,
+        "tolerance": solver.tolerance,
+        "reach_tolerance_mm": solver.reach_tolerance * 1e3,
+    }
+    for name in ("kernel", "chunk_frames", "lead_in"):  # BatchedSolver's
+        if hasattr(solver, name):
+            kw[name] = getattr(solver, name)
+    return type(solver)(solver.hand, **kw)
+
+
+class Fit(NamedTuple):
+    """What :func:`fit_pipeline` gives: the pipeline with the learned estimator, the text
+    saying what was learned, and how (``learned`` the groups of
+    :data:`~coupled_ik.ik.adaptive.LEARNABLE` learned, ``frames`` the frames learned from,
+    ``solves`` the learning solves, ``seconds`` their wall time)."""
+
+    pipeline: Any
+    text: str
+    learned: tuple[str, ...]
+    frames: int
+    solves: int
+    seconds: float
+
+
+def fit_pipeline(pipeline: Any, rec: Any, learn: Iterable[str]) -> Fit:
     """A pipeline whose coupled solver has the estimator :func:`adapt` learns from a
     recording (what ``learn`` names; the solver's own estimator is the starting point and its
     noise sigmas the floors; at most :data:`~coupled_ik.ik.adaptive.LEARN_FRAMES` frames),
-    and the text saying what was learned.
+    and what was learned (:class:`Fit`).
+
+    The learning solves run on the solver the pipeline's backend resolves to
+    (``pipeline.batch_solver``: the batched backend's
+    :class:`~coupled_ik.ik.batched.BatchedSolver` where it solves the problem, else the
+    coupled solver itself), so that learning costs what the pipeline's own solve costs.
 
     Args:
         pipeline: a :class:`~coupled_ik.pipeline.batch.Pipeline` with a coupled solver.
@@ -145,10 +291,11 @@ def fit_pipeline(pipeline: Any, rec: Any, learn: Iterable[str]):
     mat = np.column_stack([angles[n] for n in names])
     targets, valid = pipeline._chunk_targets(mat, names, ok, digits, 0, len(ok))
     if not valid.any():
-        return pipeline, "nothing (no valid frame)"
+        return Fit(pipeline, "nothing (no valid frame)", (), 0, 0, 0.0)
     start, t0 = solver.estimator, time.perf_counter()
+    backend_solver = pipeline.batch_solver
     out = adapt(
-        lambda e: type(solver)(pipeline.hand, estimator=e),
+        lambda e: like(backend_solver, e),
         pipeline.hand,
         targets,
         estimator=start,
@@ -162,11 +309,13 @@ def fit_pipeline(pipeline: Any, rec: Any, learn: Iterable[str]):
     new = Pipeline(
         pipeline.hand,
         pipeline.glove,
-        type(solver)(pipeline.hand, estimator=out.estimator),
+        like(solver, out.estimator),
         pipeline.T_palm_glove,
         pipeline.sensors,
         pipeline.alignment_tracker,
         backend=pipeline.backend,
     )
     took = time.perf_counter() - t0
-    return new, f"{describe(out.estimator, learn)} ({out.passes} solves, {took:.2f} s)"
+    frames = int(learning_frames(valid, LEARN_FRAMES, rec.frame_rate).sum())
+    text = f"{describe(out.estimator, learn)} ({out.passes} solves, {took:.2f} s)"
+    return Fit(new, text, learn, frames, out.passes, took)

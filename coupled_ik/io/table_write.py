@@ -111,6 +111,7 @@ def write_table(
     precision: int | None = None,
     inputs: Iterable[str | os.PathLike[str]] = (),
     format: str | None = None,
+    metadata: Mapping[str, str] | None = None,
 ) -> Path:
     """Write columns as a CSV or Parquet table, atomically.
 
@@ -125,6 +126,9 @@ def write_table(
             the exact shortest form; 17 is always exact.
         inputs: files that must not be overwritten (the recordings read to produce this).
         format: ``"csv"`` or ``"parquet"`` to override the extension.
+        metadata: Parquet only: key-value metadata of the file (text keys and values; e.g.
+            ``coupled_ik.estimator``, what solved it, ``docs/formats.md``). A CSV has no place
+            for it: given with one, a RecordingError.
 
     Returns:
         The path written.
@@ -139,6 +143,8 @@ def write_table(
     check_output(path, inputs=inputs, format=format)
     if precision is not None and not (isinstance(precision, int) and 1 <= precision <= 17):
         raise RecordingError(f"precision must be an integer in 1..17, got {precision!r}", path)
+    if metadata and fmt == "csv":
+        raise RecordingError("a CSV output has no place for key-value metadata", path)
     arrays = _prepare_columns(path, columns)
     try:
         if fmt == "csv":
@@ -146,7 +152,7 @@ def write_table(
                 _write_csv(f, arrays, precision)
         else:
             with atomic_open(path, "wb") as f:
-                _write_parquet(f, arrays)
+                _write_parquet(f, arrays, metadata)
     except OSError as exc:
         raise RecordingError(f"cannot write: {exc.strerror or exc}", path) from None
     return path
@@ -219,7 +225,12 @@ def _write_csv(f: IO[bytes], arrays: Mapping[str, np.ndarray], precision: int | 
             _write_csv_chunk(f, done, None, rows.result())
 
 
-def _write_parquet(f: IO[bytes], arrays: Mapping[str, np.ndarray]) -> None:
+def _write_parquet(
+    f: IO[bytes], arrays: Mapping[str, np.ndarray], metadata: Mapping[str, str] | None = None
+) -> None:
     import pyarrow.parquet as pq  # pyarrow (~30 ms) only when a table is read or written
 
-    pq.write_table(_arrow_table(arrays), f, write_page_checksum=True)  # verified on read
+    table = _arrow_table(arrays)
+    if metadata:
+        table = table.replace_schema_metadata(dict(metadata))
+    pq.write_table(table, f, write_page_checksum=True)  # verified on read

@@ -6,7 +6,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
+from collections.abc import Iterable
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -31,6 +32,11 @@ class Summary:
             the initial one (m), else NaN.
         alignment_drift_rotation: the same for the rotation (rad).
         alignment_updates: frames the alignment tracker accepted.
+        estimator: what solved it (:func:`~coupled_ik.ik.adaptive_use.used`'s record: the
+            solver, the backend, the estimator's values with their units, learned or
+            given), or None where not recorded.
+        learn_elapsed: wall-clock seconds of the learning solves before it (``--noise
+            auto``, ``--coupling auto``), else 0.
     """
 
     frames: int = 0
@@ -45,6 +51,8 @@ class Summary:
     alignment_drift_translation: float = math.nan
     alignment_drift_rotation: float = math.nan
     alignment_updates: int = 0
+    estimator: dict[str, Any] | None = None
+    learn_elapsed: float = 0.0
 
     @property
     def frames_per_second(self) -> float:
@@ -70,6 +78,8 @@ class Summary:
                 f"({self.alignment_updates}/{self.valid} frames used); final T_palm_glove "
                 f"xyz [mm] = ({t[0]:.1f}, {t[1]:.1f}, {t[2]:.1f})"
             )
+        if self.estimator is not None:
+            lines.extend(estimator_lines(self.estimator, self.learn_elapsed))
         return "\n".join(lines)
 
     def _repr_html_(self) -> str:
@@ -113,3 +123,68 @@ def summarize(traj: Trajectory, ok: np.ndarray, reasons: dict[str, int], elapsed
         elapsed=elapsed,
         invalid_reasons=reasons,
     )
+
+
+_GROUPS = {"noise": "noise", "coupling": "coupling", "motion": "temporal_prior"}
+"""The learnable groups (:data:`~coupled_ik.ik.adaptive.LEARNABLE`) by their record's key."""
+
+
+def estimator_text(record: dict[str, Any], groups: Iterable[str]) -> str:
+    """The values of an estimator record (:func:`~coupled_ik.ik.adaptive_use.used`) in the
+    ``groups`` named (``noise``, ``coupling``, ``motion``), with their units, for people."""
+    parts = []
+    for group in groups:
+        key = _GROUPS[group]
+        if key not in record:
+            continue
+        value = record[key]
+        if key == "noise":
+            axes = " / ".join(
+                f"{_deg(value[f'sigma_{k}_deg'])} ({a})"
+                for k, a in (("orientation", "flexion"), ("yaw", "yaw"), ("roll", "roll"))
+            )
+            parts.append(
+                f"noise: fingertip position {value['sigma_position_mm']:.2f} mm, orientation "
+                f"{axes} deg"
+            )
+        elif key == "coupling":
+            if value is None:
+                parts.append("coupling off")
+                continue
+            each = ", ".join(
+                f"{f} {v['ratio']:.2f} +- {_deg(v['sigma_deg'], 1)} deg"
+                for f, v in value["fingers"].items()
+            )
+            parts.append(f"coupling DIP = r PIP, r +- spread: {each}")
+        elif value["sigma_deg_per_frame"] is None:
+            parts.append("temporal prior off")
+        else:
+            parts.append(
+                f"temporal prior {value['sigma_deg_per_frame']:.2f} deg per frame at "
+                f"{value['frame_rate_hz']:.3g} frames/s"
+            )
+    return "; ".join(parts)
+
+
+def _deg(x: float | None, digits: int = 2) -> str:
+    return "inf" if x is None else f"{x:.{digits}f}"
+
+
+def estimator_lines(record: dict[str, Any], learn_elapsed: float = 0.0) -> list[str]:
+    """The summary's lines of an estimator record: what was learned from the recording
+    (from how many frames, in how many solves and seconds) and what was given."""
+    if "noise" not in record:  # a solver without an estimator
+        return [f"solver: {record['solver']} ({record['backend']} backend)"]
+    learned = [g for g, k in _GROUPS.items() if (record[k] or {}).get("learned")]
+    given = [g for g in _GROUPS if g not in learned]
+    lines = []
+    if learned:
+        how = record.get("learned_from", {})
+        lines.append(
+            f"learned from the recording: {estimator_text(record, learned)} (from "
+            f"{how.get('frames', 0)} frames, {how.get('solves', 0)} solves, "
+            f"{learn_elapsed:.2f} s)"
+        )
+    if given:
+        lines.append("given: " + estimator_text(record, given))
+    return lines

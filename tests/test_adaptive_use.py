@@ -1,0 +1,178 @@
+"""The adaptive estimates where they are used (coupled_ik.ik.adaptive_use): the learning solves
+on the pipeline's backend, and what solved an output, in its summary, its Parquet metadata and
+a CSV output's sidecar; the real PlaCo solver and the real batched kernel."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pyarrow.parquet as pq
+import pytest
+
+from coupled_ik.cli.app import main
+from coupled_ik.errors import CoupledIKError, RecordingError
+from coupled_ik.ik import CoupledSolver
+from coupled_ik.ik import adaptive as ad
+from coupled_ik.ik import adaptive_use as au
+from coupled_ik.ik.batched import BatchedSolver
+from coupled_ik.io.recordings import read_recording
+from coupled_ik.io.table_write import write_table
+from coupled_ik.models.glove import GloveModel
+from coupled_ik.models.hand import HandModel
+from coupled_ik.pipeline.batch import Pipeline
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    """A 3 s decoupled recording with 1 deg sensor noise (300 frames: every frame learned)."""
+    path = tmp_path_factory.mktemp("rec") / "free.csv"
+    assert (
+        main(["simulate", "-o", str(path), "--motion", "free", "--duration", "3"]
+             + ["--noise-deg", "1", "--seed", "4"])
+        == 0
+    )  # fmt: skip
+    return path
+
+
+def _close(a: float | None, b: float | None) -> bool:
+    if a is None or b is None:
+        return a is b
+    return math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)
+
+
+def _same_values(a, b) -> bool:
+    """Two records' numbers (nested dicts) equal to 1e-9 relative, their other values equal."""
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_same_values(a[k], b[k]) for k in a)
+    if isinstance(a, float) or isinstance(b, float):
+        return _close(a, b)
+    return a == b
+
+
+def test_learning_runs_on_the_backends_solver_with_the_same_answer(recording, monkeypatch):
+    hand = HandModel.default("right")
+    glove = GloveModel.default(side="right")
+    rec = read_recording(recording)
+    calls = []
+    solve = BatchedSolver.solve_trajectory
+
+    def counted(self, *args, **kwargs):
+        calls.append(type(self).__name__)
+        return solve(self, *args, **kwargs)
+
+    monkeypatch.setattr(BatchedSolver, "solve_trajectory", counted)
+    fits = {}
+    for backend in ("placo", "batched"):
+        calls.clear()
+        pipeline = Pipeline(hand, glove, CoupledSolver(hand), backend=backend)
+        fits[backend] = au.fit_pipeline(pipeline, rec, ("noise", "coupling"))
+        fit = fits[backend]
+        assert fit.learned == ("noise", "coupling") and fit.frames == len(rec)
+        assert len(calls) == (fit.solves if backend == "batched" else 0)
+        # the solver the learned pipeline solves with is the backend's too
+        assert type(fit.pipeline.batch_solver) is (
+            BatchedSolver if backend == "batched" else CoupledSolver
+        )
+    a, b = (fits[k].pipeline.solver.estimator for k in ("placo", "batched"))
+    assert fits["placo"].solves == fits["batched"].solves
+    assert _same_values(ad.sigmas_of(a), ad.sigmas_of(b))
+    assert _same_values(a.coupling.ratios(), b.coupling.ratios())
+    assert a != ad.Estimator()  # something was learned
+
+
+def test_like_keeps_the_solvers_settings():
+    hand = HandModel.default("right")
+    batched = BatchedSolver(hand, kernel="numpy", chunk_frames=50, max_iterations=7)
+    est = ad.Estimator(sigma_position_mm=2.5)
+    copy = au.like(batched, est)
+    assert type(copy) is BatchedSolver and copy.estimator == est
+    assert (copy.kernel, copy.chunk_frames, copy.max_iterations) == ("numpy", 50, 7)
+    placo = au.like(CoupledSolver(hand, tolerance=1e-4, reach_tolerance_mm=2.0), est)
+    assert type(placo) is CoupledSolver and placo.tolerance == 1e-4
+    assert placo.reach_tolerance == pytest.approx(2e-3)
+
+
+def _solve(recording, out, *options):
+    args = ["solve", str(recording), "-o", str(out), "--no-progress", "-j", "1", *options]
+    return main(args)
+
+
+def test_solve_auto_on_each_backend_says_what_it_learned_in_the_output(recording, tmp_path, capsys):
+    records, texts = {}, {}
+    for backend in ("placo", "batched"):
+        out = tmp_path / f"{backend}.parquet"
+        capsys.readouterr()
+        assert (
+            _solve(recording, out, "--backend", backend, "--noise", "auto", "--coupling", "auto")
+            == 0
+        )
+        texts[backend] = capsys.readouterr().out
+        meta = pq.read_schema(out).metadata
+        records[backend] = json.loads(meta[au.ESTIMATOR_KEY.encode()])
+        assert records[backend] == au.read_used(out)
+        assert not au.sidecar_path(out).exists()  # Parquet carries it inside
+    for backend, record in records.items():
+        assert record["backend"] == backend and record["solver"] == "coupled"
+        assert record["noise"]["learned"] and record["coupling"]["learned"]
+        assert not record["temporal_prior"]["learned"]
+        assert record["learned_from"] == {"frames": 301, "solves": record["learned_from"]["solves"]}
+        assert "learned from the recording: noise: fingertip position" in texts[backend]
+        assert "(from 301 frames, " in texts[backend]
+        assert "given: temporal prior " in texts[backend]
+    a, b = records["placo"], records["batched"]
+    a.pop("backend"), b.pop("backend")
+    assert _same_values(a, b)
+    # what the summary prints is the record's values, with their units
+    noise = a["noise"]
+    assert f"fingertip position {noise['sigma_position_mm']:.2f} mm" in texts["placo"]
+
+
+def test_fixed_values_are_recorded_as_given_and_csv_gets_a_sidecar_only_when_learned(
+    recording, tmp_path, capsys
+):
+    out = tmp_path / "fixed.parquet"
+    assert _solve(recording, out, "--noise", "1.5,3", "--coupling", "8") == 0
+    text = capsys.readouterr().out
+    record = au.read_used(out)
+    assert "learned" not in text and "given: noise: fingertip position 1.50 mm" in text
+    assert "learned_from" not in record and not record["noise"]["learned"]
+    assert (record["noise"]["sigma_position_mm"], record["noise"]["sigma_orientation_deg"]) == (
+        1.5,
+        3.0,
+    )
+    assert {v["sigma_deg"] for v in record["coupling"]["fingers"].values()} == {8.0}
+    csv = tmp_path / "learned.csv"
+    assert _solve(recording, csv, "--coupling", "auto") == 0
+    side = au.sidecar_path(csv)
+    assert side.name == "learned.csv.estimator.json"
+    record = json.loads(side.read_text())
+    assert record["coupling"]["learned"] and not record["noise"]["learned"]
+    assert au.read_used(csv) == record
+    # a solve that learns nothing leaves no sidecar of an earlier run beside the CSV
+    assert _solve(recording, csv, "--noise", "1.5,3") == 0
+    assert not side.exists() and au.read_used(csv) is None
+
+
+def test_solvers_without_an_estimator_record_their_name(recording, tmp_path, capsys):
+    out = tmp_path / "dls.parquet"
+    assert _solve(recording, out, "--solver", "dls") == 0
+    assert au.read_used(out) == {"format": 1, "solver": "dls", "backend": "placo"}
+    assert "solver: dls (placo backend)" in capsys.readouterr().out
+
+
+def test_csv_has_no_place_for_metadata(tmp_path):
+    with pytest.raises(RecordingError, match="no place for key-value metadata"):
+        write_table(tmp_path / "a.csv", {"time": [0.0]}, metadata={"k": "v"})
+    path = write_table(tmp_path / "a.parquet", {"time": [0.0]}, metadata={"k": "v"})
+    assert pq.read_schema(path).metadata[b"k"] == b"v"
+    assert not list(tmp_path.glob("*.csv"))
+
+
+def test_fit_refuses_other_solvers(recording):
+    hand = HandModel.default("right")
+    from coupled_ik.ik import DLSSolver
+
+    pipeline = Pipeline(hand, GloveModel.default(side="right"), DLSSolver(hand))
+    with pytest.raises(CoupledIKError, match="only the coupled solver learns it"):
+        au.fit_pipeline(pipeline, read_recording(recording), ("noise",))

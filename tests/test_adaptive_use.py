@@ -176,3 +176,37 @@ def test_fit_refuses_other_solvers(recording):
     pipeline = Pipeline(hand, GloveModel.default(side="right"), DLSSolver(hand))
     with pytest.raises(CoupledIKError, match="only the coupled solver learns it"):
         au.fit_pipeline(pipeline, read_recording(recording), ("noise",))
+
+
+def test_a_batch_records_what_solves_in_the_manifest_and_the_parquet_output(recording, tmp_path):
+    from coupled_ik.pipeline import manifest, many
+
+    out = tmp_path / "out"
+    table = many.solve_many(
+        [recording], out, jobs=1, format="parquet", options=["--noise", "1.5,3"], progress=False
+    )
+    assert table["status"] == ["solved"]
+    solved = out / "free_solved.parquet"
+    record = manifest.read_manifest(solved)["settings"]["estimator"]
+    assert record["solver"] == "coupled" and record["noise"]["sigma_position_mm"] == 1.5
+    assert not record["noise"]["learned"] and record["temporal_prior"]["follows_rate"]
+    in_file = au.read_used(solved)  # at the recording's rate; the manifest's at the default
+    assert in_file["noise"] == record["noise"] and in_file["coupling"] == record["coupling"]
+    assert in_file["backend"] == record["backend"]
+    assert in_file["temporal_prior"]["frame_rate_hz"] == pytest.approx(100.0)
+    # the record is part of what decides the output: the same settings skip it
+    again = many.solve_many(
+        [recording], out, format="parquet", options=["--noise", "1.5,3"], progress=False
+    )
+    assert again["status"] == ["skipped"]
+
+
+def test_the_parts_of_a_long_recording_join_with_the_record(tmp_path):
+    from coupled_ik.pipeline import parts
+
+    meta = {au.ESTIMATOR_KEY: json.dumps({"format": 1, "solver": "coupled"})}
+    pieces = [tmp_path / f".part{k}.parquet" for k in range(2)]
+    for k, piece in enumerate(pieces):
+        write_table(piece, {"time": [float(k)]}, metadata=meta)
+    parts.join(tmp_path / "whole.parquet", pieces)
+    assert au.read_used(tmp_path / "whole.parquet") == {"format": 1, "solver": "coupled"}

@@ -29,7 +29,7 @@ from coupled_ik.ik.adaptive import (
     learning_frames,
     residuals,
 )
-from coupled_ik.ik.estimator import Estimator
+from coupled_ik.ik.estimator import AUTO, Estimator
 from coupled_ik.io.atomic import write_text_atomic
 from coupled_ik.io.table_write import check_output, write_table
 from coupled_ik.models.hand import HandModel
@@ -131,7 +131,9 @@ def estimator_record(
     and, per group (``noise``, ``coupling``, ``temporal_prior``), whether it was learned from
     the data (:data:`~coupled_ik.ik.adaptive.LEARNABLE`) or given: a JSON-able dict, the
     read-back of what a solve used. None (JSON null) for an infinite sigma or an absent
-    term: an ignored orientation axis, a finger without coupling, the temporal prior off."""
+    term: an ignored orientation axis, a finger without coupling, the temporal prior off.
+    The temporal prior is at ``rate_hz`` (None: the estimator's own rate or the default);
+    ``follows_rate``: its law scales it to each recording's rate."""
     learned = set(learned)
     c = est.coupling
     coupling = None
@@ -159,19 +161,28 @@ def estimator_record(
             "learned": "motion" in learned,
             "sigma_deg_per_frame": _sigma(est.motion_sigma(rate_hz)),
             "frame_rate_hz": est.rate_hz(rate_hz),
+            "follows_rate": est.sigma_motion_deg == AUTO and est.frame_rate_hz is None,
         },
     }
 
 
-def used(pipeline: Any, rate_hz: float | None = None, fit: Fit | None = None) -> dict[str, Any]:
+def used(
+    pipeline: Any,
+    rate_hz: float | None = None,
+    fit: Fit | None = None,
+    *,
+    tracking: bool | None = None,
+) -> dict[str, Any]:
     """What solves a recording in ``pipeline``: the solver, the backend that runs it and, for
     a solver with an estimator, :func:`estimator_record` of it at the data's ``rate_hz``,
-    with what ``fit`` (:func:`fit_pipeline`) learned and from how many frames. The record
-    in a Parquet output's metadata (:data:`ESTIMATOR_KEY`), a CSV output's sidecar
-    (:data:`ESTIMATOR_SUFFIX`), a batch's manifest and solve's summary."""
-    frame_by_frame = pipeline.alignment_tracker is not None or getattr(
-        pipeline.solver, "uses_readings", False
-    )
+    with what ``fit`` (:func:`fit_pipeline`) learned and from how many frames
+    (``learned_from``). ``tracking``: with alignment tracking (None: as the pipeline's
+    tracker is set). The record in a Parquet output's metadata (:data:`ESTIMATOR_KEY`), a
+    CSV output's sidecar (:data:`ESTIMATOR_SUFFIX`), a batch's manifest and solve's summary
+    (``docs/formats.md``)."""
+    if tracking is None:
+        tracking = pipeline.alignment_tracker is not None
+    frame_by_frame = tracking or getattr(pipeline.solver, "uses_readings", False)
     ran = pipeline.solver if frame_by_frame else pipeline.batch_solver
     out: dict[str, Any] = {
         "format": 1,
@@ -184,6 +195,12 @@ def used(pipeline: Any, rate_hz: float | None = None, fit: Fit | None = None) ->
     if fit is not None and fit.learned:
         out["learned_from"] = {"frames": fit.frames, "solves": fit.solves}
     return out
+
+
+def output_metadata(pipeline: Any, rate_hz: float | None = None) -> dict[str, str]:
+    """A Parquet output's key-value metadata: :func:`used`'s record of ``pipeline`` at
+    ``rate_hz`` under :data:`ESTIMATOR_KEY` (JSON)."""
+    return {ESTIMATOR_KEY: json.dumps(used(pipeline, rate_hz), sort_keys=True)}
 
 
 def sidecar_path(output: str | os.PathLike[str]) -> Path:

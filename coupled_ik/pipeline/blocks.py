@@ -27,6 +27,7 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
+from coupled_ik.ik.adaptive_use import output_metadata
 from coupled_ik.io import table_write
 from coupled_ik.io.atomic import atomic_open
 from coupled_ik.io.recordings import Recording, read_recording, write_table
@@ -166,7 +167,9 @@ def solve_file_in_blocks(
             pass
     rec = read_recording(in_path)
     cols, summary = pipeline.solve_recording(rec, on_invalid=on_invalid, jobs=jobs)
-    write_table(out_path, cols, inputs=[in_path])
+    parquet = out_path.suffix.lower() == ".parquet"
+    meta = output_metadata(pipeline, rec.frame_rate) if parquet else None
+    write_table(out_path, cols, inputs=[in_path], metadata=meta)
     report(summary.frames)
     return summary.frames, summary.valid
 
@@ -187,7 +190,7 @@ def solve_blocks(
     frames = valid = 0
     q0 = warm_start
     joints = pipeline.hand.joint_names
-    with atomic_open(out_path, "wb") as f, _BlockWriter(f, out_path) as writer:
+    with atomic_open(out_path, "wb") as f, _BlockWriter(f, out_path, pipeline) as writer:
         for rec in _ending_valid(pipeline, recs, block):
             cols, summary = pipeline.solve_recording(
                 rec, on_invalid=on_invalid, jobs=jobs, warm_start=q0
@@ -195,7 +198,7 @@ def solve_blocks(
             ok = np.flatnonzero(np.asarray(cols["valid"]) > 0)
             if ok.size:
                 q0 = np.array([cols[j][ok[-1]] for j in joints])
-            writer.write(cols)
+            writer.write(cols, rec.frame_rate)
             frames += summary.frames
             valid += summary.valid
             report(summary.frames)
@@ -235,10 +238,13 @@ def _concat(a: Recording, b: Recording) -> Recording:
 
 class _BlockWriter:
     """Appends blocks of columns to an open binary file as CSV rows or Parquet row groups,
-    in the format ``write_table`` writes."""
+    in the format ``write_table`` writes; a Parquet file with what solved it in its metadata
+    (:func:`~coupled_ik.ik.adaptive_use.output_metadata` of ``pipeline`` at the first block's
+    frame rate), as ``solve`` writes one."""
 
-    def __init__(self, f, path: Path):
+    def __init__(self, f, path: Path, pipeline=None):
         self.f, self.path, self.parquet = f, path, path.suffix.lower() == ".parquet"
+        self.pipeline = pipeline
         self.writer = None
         self.header = False
 
@@ -249,13 +255,16 @@ class _BlockWriter:
         if self.writer is not None:
             self.writer.close()
 
-    def write(self, cols) -> None:
+    def write(self, cols, rate_hz: float | None = None) -> None:
 
         arrays = table_write._prepare_columns(self.path, cols)
         if self.parquet:
             table = table_write._arrow_table(arrays)
             if self.writer is None:
-                self.writer = pq.ParquetWriter(self.f, table.schema, write_page_checksum=True)
+                schema = table.schema
+                if self.pipeline is not None:
+                    schema = schema.with_metadata(output_metadata(self.pipeline, rate_hz))
+                self.writer = pq.ParquetWriter(self.f, schema, write_page_checksum=True)
             self.writer.write_table(table)
             return
         if not self.header:

@@ -28,6 +28,7 @@ import pyarrow as pa
 from tqdm import tqdm
 
 from coupled_ik.errors import CoupledIKError
+from coupled_ik.ik.adaptive_use import used
 from coupled_ik.io.recordings import read_table
 from coupled_ik.pipeline import dask_backend, manifest, parallel, parts
 from coupled_ik.pipeline import options as from_options
@@ -185,6 +186,8 @@ def solve_many(
         args = argparse.Namespace(**{**vars(args), "backend": backend})
     tasks = plan(paths, out_dir, format)
     settings = settings_of(args)
+    tracking = args.track_alignment or args.track_rate is not None
+    settings["estimator"] = used(pipeline_for(args), tracking=tracking)  # what solves
     bar = _Bar(tasks, progress)
     with bar:
         if scheduler is not None or dask_local:

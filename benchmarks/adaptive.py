@@ -52,8 +52,9 @@ from benchmarks.adaptive_report import (  # noqa: F401  (COUPLED, the report: th
 )
 from coupled_ik import naming
 from coupled_ik.eval.scenario import Scenario
-from coupled_ik.ik import CoupledSolver, DLSSolver, Estimator
+from coupled_ik.ik import BatchedSolver, CoupledSolver, DLSSolver, Estimator
 from coupled_ik.ik import adaptive as ad
+from coupled_ik.ik.batched import unsupported
 from coupled_ik.ik.coupling import Coupling
 from coupled_ik.io.recordings import Recording
 from coupled_ik.models.hand import HandModel, HandProfile
@@ -172,8 +173,39 @@ def errors(hand, q: np.ndarray, q_true: np.ndarray) -> dict[str, float]:
     }
 
 
-def run_cell(rig: Rig, kind, noise, cold: bool, rate: float, duration: float, seed: int):
-    """Every variant on one cell: errors (deg) and solve time per frame (ms)."""
+def fast_factory(hand: HandModel):
+    """``factory(estimator) -> solver``: the batched backend where it solves the estimator
+    (the PlaCo path's answers, several times faster), else CoupledSolver (PlaCo)."""
+
+    def make(e: Estimator):
+        if unsupported(e) is None:
+            return BatchedSolver(hand, estimator=e)
+        return CoupledSolver(hand, estimator=e)
+
+    return make
+
+
+BASELINES = ("dls", "uncoupled", "defaults", "oracle")
+"""The variants that do not adapt (``--baselines`` takes them from an earlier run)."""
+
+
+def run_cell(
+    rig: Rig,
+    kind,
+    noise,
+    cold: bool,
+    rate: float,
+    duration: float,
+    seed: int,
+    *,
+    baselines: dict | None = None,
+    placo_cost: bool = True,
+):
+    """Every variant on one cell: errors (deg) and solve time per frame (ms).
+
+    ``baselines``: the :data:`BASELINES` variants of this cell from an earlier run with the
+    same seed (not solved again). ``placo_cost``: adaptive_floor is also run on PlaCo, for
+    its cost and its agreement with the batched run (max |difference|, deg)."""
     hand = rig.hand
     m = motion(hand, kind, rate, duration, seed)
     sc = cell_targets(rig, m, noise, seed + 1)
@@ -182,54 +214,75 @@ def run_cell(rig: Rig, kind, noise, cold: bool, rate: float, duration: float, se
         d: np.stack([f[d] if f is not None else np.eye(4) for f in sc.frames]) for d in hand.digits
     }
     q0 = None if cold else m.q[0]
-    solve = lambda solver: ad._solve(solver, T, valid, q0, cold, rate)  # noqa: E731
-    out = {}
+    out = dict(baselines or {})
+    frames = max(1, int(valid.sum()))
 
     def timed(name, fn):
         t0 = time.perf_counter()
         q = fn()
         out[name] = {
             **errors(hand, q, m.q),
-            "ms_per_frame": 1e3 * (time.perf_counter() - t0) / max(1, int(valid.sum())),
+            "ms_per_frame": 1e3 * (time.perf_counter() - t0) / frames,
         }
 
-    timed("dls", lambda: solve(DLSSolver(hand)).q)
-    timed("uncoupled", lambda: solve(CoupledSolver(hand, coupling=None)).q)
-    timed("defaults", lambda: solve(CoupledSolver(hand)).q)
-    oracle_noise = true_noise(hand, T, m.q)
-    best = None
-    for s in ORACLE_SPREADS:
-        c = None if s is None else Coupling(sigma_deg=s)
-        q = solve(CoupledSolver(hand, estimator=oracle_noise.replace(coupling=c))).q
-        e = errors(hand, q, m.q)
-        if best is None or e["all"] < best[1]["all"]:
-            best = (s, e)
-    out["oracle"] = {
-        **best[1],
-        "spread_deg": best[0],
-        "ms_per_frame": math.nan,
-        "noise": ad.sigmas_of(oracle_noise),
-    }
-    for name, floor in (("adaptive", None), ("adaptive_floor", Estimator())):
+    if not baselines:
+        solve = lambda solver: ad._solve(solver, T, valid, q0, cold, rate).q  # noqa: E731
+        timed("dls", lambda: solve(DLSSolver(hand)))
+        timed("uncoupled", lambda: solve(CoupledSolver(hand, coupling=None)))
+        timed("defaults", lambda: solve(CoupledSolver(hand)))
+        out["oracle"] = oracle(hand, T, m.q, lambda s: ad._solve(s, T, valid, q0, cold, rate))
+    fast = fast_factory(hand)
+    runs = [("adaptive", None, fast), ("adaptive_floor", Estimator(), fast)]
+    if placo_cost:
+        runs.append(("placo", Estimator(), lambda e: CoupledSolver(hand, estimator=e)))
+    for name, floor, factory in runs:
         t0 = time.perf_counter()
         res = ad.adapt(
-            lambda e: CoupledSolver(hand, estimator=e),
+            factory,
             hand,
             T,
             valid=valid,
             q0=q0,
             cold=cold,
             rate_hz=rate,
-            fixed=("motion",),
             at_least=floor,
         )
+        ms = 1e3 * (time.perf_counter() - t0) / frames
+        if name == "placo":
+            mine = out["adaptive_floor"]
+            mine["ms_per_frame_placo"] = ms
+            mine["placo_max_diff_deg"] = float(
+                np.degrees(np.nanmax(np.abs(res.trajectory.q - mine.pop("_q"))))
+            )
+            continue
         out[name] = {
             **errors(hand, res.trajectory.q, m.q),
-            "ms_per_frame": 1e3 * (time.perf_counter() - t0) / max(1, int(valid.sum())),
+            "ms_per_frame": ms,
             "passes": res.passes,
             "learned": ad.sigmas_of(res.estimator),
         }
+        if name == "adaptive_floor" and placo_cost:
+            out[name]["_q"] = res.trajectory.q
     return out
+
+
+def oracle(hand, T: dict, q_true: np.ndarray, solve) -> dict:
+    """The oracle: the cell's true noise (:func:`true_noise`) and the best coupling spread of
+    :data:`ORACLE_SPREADS` on the all-joint RMSE, solved on the batched backend."""
+    noise = true_noise(hand, T, q_true)
+    fast = fast_factory(hand)
+    best = None
+    for s in ORACLE_SPREADS:
+        c = None if s is None else Coupling(sigma_deg=s)
+        e = errors(hand, solve(fast(noise.replace(coupling=c))).q, q_true)
+        if best is None or e["all"] < best[1]["all"]:
+            best = (s, e)
+    return {
+        **best[1],
+        "spread_deg": best[0],
+        "ms_per_frame": math.nan,
+        "noise": ad.sigmas_of(noise),
+    }
 
 
 def thumb_study(rig: Rig, seed: int, path: Path) -> None:
@@ -289,14 +342,60 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--rates", nargs="*", type=float, help="warm rates (default the size's)")
     p.add_argument("--cold-rates", nargs="*", type=float, help="cold rates (default the size's)")
     p.add_argument("--from-log", type=Path, help="the all-joint table of a run's log instead")
+    p.add_argument(
+        "--baselines",
+        type=Path,
+        help="an earlier run's .json (same seed and cells): its non-adaptive variants are kept",
+    )
+    p.add_argument(
+        "--no-placo-cost",
+        action="store_true",
+        help="adaptive_floor on the batched backend only (development runs: no PlaCo cost)",
+    )
     return p
 
 
-def run_grid(rig: Rig, cells: list, duration: float, seed: int) -> list[dict]:
-    """Every cell (motion, noise, cold, rate) run, a progress line each; the rows."""
+def _load_kernel(hand: HandModel) -> None:
+    """The batched backend's compiled kernel loaded (numba's cache) before the first timed
+    cell, whose cost would otherwise include it."""
+    T = {d: F[None] for d, F in hand.fingertip_frames(np.zeros(len(hand.joint_names))).items()}
+    BatchedSolver(hand).solve_trajectory(T, rate_hz=100.0)
+    BatchedSolver(hand).solve_cold(T)
+
+
+def _cell_key(row: dict) -> tuple:
+    return (row["motion"], row["noise"], row["start"], row["rate_hz"], row.get("seed"))
+
+
+def run_grid(
+    rig: Rig,
+    cells: list,
+    duration: float,
+    seed: int,
+    baselines: Path | None = None,
+    placo_cost: bool = True,
+) -> list[dict]:
+    """Every cell (motion, noise, cold, rate) run, a progress line each; the rows.
+    ``baselines``: an earlier run's results file whose non-adaptive variants are kept."""
+    kept = {}
+    if baselines is not None:
+        data = json.loads(Path(baselines).read_text())
+        kept = {_cell_key(r): {k: r["variants"][k] for k in BASELINES} for r in data["rows"]}
+    _load_kernel(rig.hand)
     rows = []
     for j, (kind, noise, cold, rate) in enumerate(cells):
-        r = run_cell(rig, kind, noise, cold, rate, duration, seed + 7 * j)
+        key = (kind, label(noise), "cold" if cold else "warm", rate, seed + 7 * j)
+        r = run_cell(
+            rig,
+            kind,
+            noise,
+            cold,
+            rate,
+            duration,
+            seed + 7 * j,
+            baselines=kept.get(key),
+            placo_cost=placo_cost,
+        )
         rows.append(
             {
                 "motion": kind,
@@ -305,6 +404,7 @@ def run_grid(rig: Rig, cells: list, duration: float, seed: int) -> list[dict]:
                 "level": noise[1],
                 "start": "cold" if cold else "warm",
                 "rate_hz": rate,
+                "seed": seed + 7 * j,
                 "variants": r,
             }
         )
@@ -335,7 +435,7 @@ def main(argv=None) -> int:
     commit = subprocess.run(
         ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True
     ).stdout.strip()
-    rows = run_grid(rig, cells, DURATION_S[size], a.seed)
+    rows = run_grid(rig, cells, DURATION_S[size], a.seed, a.baselines, not a.no_placo_cost)
     meta = {
         "command": "python -m benchmarks.adaptive "
         + " ".join(argv if argv is not None else sys.argv[1:]),

@@ -60,7 +60,7 @@ def write_report(path: Path) -> None:
         "",
         "| motion | noise | start | Hz | "
         + " | ".join(f"{v} all/DIP" for v in VARIANTS)
-        + f" | oracle spread | passes | ms defaults / {TABLE_ADAPTIVE} | "
+        + f" | oracle spread | passes | ms defaults / {TABLE_ADAPTIVE} PlaCo / batched | "
         + " | ".join(TARGETS)
         + " |",
         "|" + "---|" * (4 + len(VARIANTS) + 3 + len(TARGETS)),
@@ -80,15 +80,36 @@ def write_report(path: Path) -> None:
             + " | ".join(f"{v[k]['all']:.2f} / {v[k]['dip']:.2f}" for k in VARIANTS)
             + f" | {'none' if spread is None else f'{spread:g}'} | "
             f"{v[TABLE_ADAPTIVE]['passes']} | "
-            f"{v['defaults']['ms_per_frame']:.2f} / {v[TABLE_ADAPTIVE]['ms_per_frame']:.2f} | "
-            + " | ".join(yes[met[t]] for t in TARGETS)
-            + " |"
+            f"{_cost(v)} | " + " | ".join(yes[met[t]] for t in TARGETS) + " |"
         )
     lines += ["", "Targets met (cells where the target applies):", ""]
     lines += [f"- {a}, {t}: {k} of {n}" for (a, t), (k, n) in counts.items()]
+    lines += ["", *_agreement(rows)]
     lines += ["", f"Plot: `{Path(path).with_suffix('.png').name}`.", "", *NOTES, ""]
     Path(path).with_suffix(".md").write_text("\n".join(lines))
     plot(rows, Path(path).with_suffix(".png"))
+
+
+def _cost(v: dict) -> str:
+    """The cost cell: ms per frame of the defaults (PlaCo) and of the table's adaptive variant
+    on PlaCo (where the run measured it) and on the batched backend."""
+    a = v[TABLE_ADAPTIVE]
+    placo = a.get("ms_per_frame_placo")
+    mid = "-" if placo is None else f"{placo:.2f}"
+    return f"{v['defaults']['ms_per_frame']:.2f} / {mid} / {a['ms_per_frame']:.2f}"
+
+
+def _agreement(rows: list[dict]) -> list[str]:
+    """The sentence on how far the table's adaptive variant on PlaCo and on the batched backend
+    differ (the largest joint difference over the cells that ran both)."""
+    d = [r["variants"][TABLE_ADAPTIVE].get("placo_max_diff_deg") for r in rows]
+    d = [x for x in d if x is not None]
+    if not d:
+        return ["The adaptive variants ran on the batched backend only (no PlaCo run)."]
+    return [
+        f"{TABLE_ADAPTIVE} on PlaCo and on the batched backend: the largest joint difference "
+        f"over {len(d)} cells is {max(d):.1e} deg (median {float(np.median(d)):.1e} deg)."
+    ]
 
 
 NOTES = (
@@ -97,9 +118,14 @@ NOTES = (
     "frames/s only, one seed per cell: a cell's numbers carry the noise of one draw. The "
     "adaptive variants learn the noise and the coupling (not the temporal prior, "
     "coupled_ik.ik.adaptive's docstring says why) in up to 4 solves of the recording, so "
-    "their cost per frame is several times the defaults'. The choice of adaptive_floor over "
-    "adaptive was made on the development seeds (the first 11 cells of a --seed 0 run, all "
-    "grasps: adaptive_dev_partial.log), before this run.",
+    "their cost per frame is several times the defaults'. The adaptive variants and the "
+    "oracle's grid are solved on the batched backend (BatchedSolver: PlaCo's problem and "
+    "iteration as array code); the baselines (DLS, uncoupled, defaults) on their own solvers. "
+    "The cost column gives ms per frame of the defaults on PlaCo and of adaptive_floor on PlaCo "
+    "and on the batched backend; the cost target compares the batched adaptive_floor with the "
+    "PlaCo defaults. The adaptive method's constants and the choice of adaptive_floor over "
+    "adaptive were made on the development seeds (--seed 0: adaptive_dev_*.md), before this "
+    "run.",
 )
 
 TARGETS = (

@@ -11,8 +11,9 @@ import pytest
 from benchmarks.accuracy_session import natural_free_motion
 from coupled_ik.errors import CoupledIKError
 from coupled_ik.eval.scenario import Scenario
-from coupled_ik.ik import CoupledSolver, Estimator
+from coupled_ik.ik import BatchedSolver, CoupledSolver, Estimator
 from coupled_ik.ik import adaptive as ad
+from coupled_ik.ik.adaptive_residuals import resolution
 from coupled_ik.ik.adaptive_use import RunningNoise
 from coupled_ik.ik.coupling import Coupling
 from coupled_ik.models.hand import HandModel
@@ -229,3 +230,19 @@ def test_a_finger_the_coupling_does_not_explain_is_left_uncoupled(hand):
         q = CoupledSolver(hand).solve_trajectory(T, q0=q_true[0], rate_hz=RATE).q
         c = ad.estimate_coupling(ad.residuals(hand, T, q, Estimator(), rate_hz=RATE))
         assert any(math.isinf(s) for s in c.sigmas().values()) == off
+
+
+def test_resolution_sees_white_target_noise_and_floors_a_cold_adapt(hand, free):
+    exact = _targets(hand, free, 0.0, 0.0)
+    assert resolution(exact)[0] < 0.1  # smooth motion at 100 frames/s: no noise seen
+    noisy = _targets(hand, free, 1.0, 2.0)
+    sp, so = resolution(noisy)
+    assert sp == pytest.approx(1.0, rel=0.15) and so[0] == pytest.approx(2.0, rel=0.15)
+    # a cold solve's fit absorbs the position noise: without the floor it falls to the
+    # hard floor; with it the learned sigma is at least the data's resolution
+    res = ad.adapt(lambda e: BatchedSolver(hand, estimator=e), hand, noisy, cold=True, rate_hz=RATE)
+    assert res.estimator.sigma_position_mm >= sp
+    fit_alone = ad.estimate_noise(
+        ad.residuals(hand, noisy, res.trajectory.q, res.estimator, warm=False), res.estimator
+    )
+    assert fit_alone.sigma_position_mm < 0.5 * sp

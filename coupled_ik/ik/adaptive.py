@@ -13,6 +13,15 @@ residuals ``r / sqrt(1 - h)`` (1.4826 x the median absolute value): a slipped gl
 frames do not inflate it. Solving with the new sigmas changes ``h``, so :func:`adapt` repeats
 solve and estimate until the sigmas are stable (an EM iteration).
 
+A cold-started recording (every frame solved alone, no temporal prior) leaves its residuals
+no degrees of freedom in position and flexion: a digit's four joints fit those four components
+of each frame, noise included, and the estimate would fall to the hard floors. There the
+noise floors are the data's own resolution (:func:`data_floor`): the white noise in the
+targets' sequence, from their second differences over consecutive frames
+(:func:`~coupled_ik.ik.adaptive_residuals.resolution`), which no fit absorbs. A warm stream's
+temporal prior leaves the noise in the residuals, which see the slow errors too (a model
+mismatch, a slip) that differences miss; its floors stay the caller's (``at_least``).
+
 The coupling (:func:`estimate_coupling`) is learned per finger from the frames where the data
 pin the DIP (its posterior standard deviation from the data alone, without the coupling, below
 :data:`DETERMINED_DIP_DEG`: flexed fingers, where the fingertip orientation fixes it): the ratio
@@ -49,7 +58,8 @@ import numpy as np
 
 from coupled_ik.errors import CoupledIKError
 from coupled_ik.ik.adaptive_residuals import CORRELATION_S as CORRELATION_S
-from coupled_ik.ik.adaptive_residuals import Residuals, residuals
+from coupled_ik.ik.adaptive_residuals import MAD as _MAD
+from coupled_ik.ik.adaptive_residuals import Residuals, residuals, resolution
 from coupled_ik.ik.adaptive_residuals import _axis_index as _axis_index  # the benchmark's
 from coupled_ik.ik.adaptive_residuals import _log3 as _log3  # the benchmark's
 from coupled_ik.ik.base import Trajectory, frame_count
@@ -59,8 +69,6 @@ from coupled_ik.models.hand import HandModel
 from coupled_ik.naming import LONG_FINGERS
 
 _DEG = math.pi / 180.0
-_MAD = 1.4826
-"""The MAD's consistency factor for a Gaussian."""
 
 FLOOR_POSITION_MM = 0.05
 """The smallest learned fingertip position sigma (mm): exact data would otherwise give an
@@ -314,7 +322,8 @@ def adapt(
         max_passes: solves at most (of the learning frames).
         tolerance: stop when every learned sigma changes by less than this fraction.
         at_least: floors of the learned noise sigmas (e.g. the population prior
-            ``Estimator()``: noise is learned where the glove is worse than the prior says).
+            ``Estimator()``: noise is learned where the glove is worse than the prior says);
+            ``cold``: raised to the data's resolution (:func:`data_floor`, module docstring).
         learn_frames: learn from at most this many frames (windows of
             :data:`LEARN_WINDOW_S`, evenly spread, the first at frame 0), then solve every
             frame once with what was learned: the cost of a long recording is then about one
@@ -325,6 +334,8 @@ def adapt(
     est = estimator if estimator is not None else Estimator()
     n = len(next(iter(targets.values())))
     valid = np.ones(n, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+    if cold:  # each frame's fit absorbs its noise: the floor is the data's resolution
+        at_least = data_floor(targets, valid, at_least)
     sub = learning_frames(valid, learn_frames, rate_hz)
     history: list[Estimator] = []
     traj, stale = None, False
@@ -353,6 +364,27 @@ def adapt(
     return Adapted(est, traj, len(history), history)
 
 
+def data_floor(
+    targets: Mapping[str, np.ndarray],
+    valid: np.ndarray | None = None,
+    at_least: Estimator | None = None,
+) -> Estimator:
+    """The noise floors a recording's targets set by themselves: their white noise
+    (:func:`~coupled_ik.ik.adaptive_residuals.resolution`), within the hard floors, and at
+    least ``at_least``'s sigmas where given; the hard floors alone (or ``at_least``) where the
+    recording is too short to tell."""
+    found = resolution(targets, valid)
+    sp, so = (FLOOR_POSITION_MM, [FLOOR_ORIENTATION_DEG] * 3) if found is None else found
+    sp, so = max(sp, FLOOR_POSITION_MM), [max(float(x), FLOOR_ORIENTATION_DEG) for x in so]
+    if at_least is not None:
+        sp = max(sp, at_least.sigma_position_mm)
+        given = (at_least.sigma_orientation_deg, at_least.sigma_yaw_deg, at_least.sigma_roll_deg)
+        so = [max(a, b) for a, b in zip(so, given)]
+    return Estimator(
+        sigma_position_mm=sp, sigma_orientation_deg=so[0], sigma_yaw_deg=so[1], sigma_roll_deg=so[2]
+    )
+
+
 def learning_frames(
     valid: np.ndarray, learn_frames: int | None, rate_hz: float | None
 ) -> np.ndarray:
@@ -374,10 +406,14 @@ def learning_frames(
 
 
 def _solve(solver, targets, valid, q0, cold, rate_hz):
+    """A recording solved warm (a stream from ``q0``) or cold (every frame from scratch: the
+    solver's own ``solve_cold`` where it has one, the batched backend's)."""
     if not cold:
         return solver.solve_trajectory(targets, valid=valid, q0=q0, rate_hz=rate_hz)
     n = frame_count(targets)
     valid = np.ones(n, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+    if hasattr(solver, "solve_cold"):
+        return solver.solve_cold(targets, valid)
     out = Trajectory.empty(n, solver.hand.joint_names, list(targets))
     for i in np.flatnonzero(valid):
         out.record(i, solver.solve({d: targets[d][i] for d in targets}, None))

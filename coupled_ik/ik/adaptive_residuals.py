@@ -228,3 +228,41 @@ def _log3(R: np.ndarray) -> np.ndarray:
     if s < 1e-9:
         return 0.5 * v
     return v * (angle / (2.0 * s))
+
+
+MAD = 1.4826
+"""The MAD's consistency factor for a Gaussian."""
+
+
+def resolution(
+    targets: Mapping[str, np.ndarray], valid: np.ndarray | None = None
+) -> tuple[float, np.ndarray] | None:
+    """The white noise of a recording's targets, seen in their own sequence: the MAD scale of
+    the second differences of each fingertip's position (mm, pooled over axes and digits) and
+    of the first differences of its frame-to-frame rotation in the local axes (deg per axis:
+    flexion, yaw, roll), each normalized to the noise's scale (``/ sqrt(6)``).
+
+    A difference-based estimate of a noise variance (Rice 1984; Gasser, Sroka and
+    Jennen-Steinmetz 1986): the motion is smooth over three frames, the noise is not, so the
+    second differences are the noise's; the fit cannot absorb it, as it absorbs a residual.
+    It misses what is slow (a slipped glove, a model mismatch): that is the residuals'.
+    None with fewer than 10 triples of consecutive valid frames."""
+    n = len(next(iter(targets.values())))
+    valid = np.ones(n, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+    mid = np.flatnonzero(valid[1:-1] & valid[:-2] & valid[2:]) + 1
+    if len(mid) < 10:
+        return None
+    pos, ori = [], []
+    for d, T in targets.items():
+        T = np.asarray(T, dtype=float)
+        p = T[:, :3, 3]
+        pos.append(p[mid + 1] - 2.0 * p[mid] + p[mid - 1])
+        R = T[:, :3, :3]
+        local = list(_axis_index(d))
+        w_after = log3(np.swapaxes(R[mid], 1, 2) @ R[mid + 1])[:, local]
+        w_before = log3(np.swapaxes(R[mid - 1], 1, 2) @ R[mid])[:, local]
+        ori.append(w_after - w_before)
+    scale = MAD / math.sqrt(6.0)
+    sp = scale * float(np.median(np.abs(np.concatenate(pos)))) * 1e3
+    so = scale * np.median(np.abs(np.concatenate(ori)), axis=0) * 180.0 / math.pi
+    return sp, so

@@ -216,7 +216,7 @@ def test_pipeline_backend(hand, tmp_path):
     t = cols.pop("time")
     rec = Recording(t, cols)
     solver = CoupledSolver(hand)
-    ref, _ = Pipeline(hand, glove, solver).solve_recording(rec)
+    ref, _ = Pipeline(hand, glove, solver, backend="placo").solve_recording(rec)
     pipe = Pipeline(hand, glove, solver, backend="batched")
     out, summary = pipe.solve_recording(rec)
     assert summary.valid == len(rec)
@@ -225,6 +225,36 @@ def test_pipeline_backend(hand, tmp_path):
     pipe.alignment_tracker = True
     with pytest.raises(CoupledIKError, match="alignment tracking"):
         pipe.solve_recording(rec)
+    auto = Pipeline(hand, glove, solver)  # the default: batched where it is exact
+    assert auto.backend == "auto" and isinstance(auto.batch_solver, BatchedSolver)
+    assert auto.backend_for() == "batched" and auto.backend_for(tracking=True) == "placo"
+    got, _ = auto.solve_recording(rec)
+    for name in hand.joint_names:
+        assert np.array_equal(got[name], out[name]), name  # the batched numbers exactly
+    auto.alignment_tracker = True  # tracking: PlaCo frame by frame, not refused
+    tracked, _ = auto.solve_recording(rec)
+    assert auto.backend_for() == "placo" and np.isfinite(tracked[hand.joint_names[0]]).all()
+
+
+def test_auto_backend_is_batched_only_where_it_is_exact(hand):
+    """``auto`` batches the coupled solver with what BatchedSolver solves, on a hand from a
+    profile; anything else is solved by the solver as given (never approximated)."""
+    from coupled_ik.ik import DLSSolver
+
+    assert isinstance(batch_backend(CoupledSolver(hand)), BatchedSolver)  # the default: auto
+    dls = DLSSolver(hand)
+    assert batch_backend(dls, "auto") is dls
+    foreign = CoupledSolver(HandModel(hand.urdf))  # no profile: no closed-form seed
+    assert batch_backend(foreign, "auto") is foreign
+    with pytest.raises(CoupledIKError, match="profile"):
+        batch_backend(foreign, "batched")
+
+    @dataclasses.dataclass(frozen=True)
+    class Adaptive(Estimator):
+        noise_from_residuals: bool = False
+
+    adaptive = CoupledSolver(hand, estimator=Adaptive(noise_from_residuals=True))
+    assert batch_backend(adaptive, "auto") is adaptive
 
 
 def test_compiled_kernel_is_the_numpy_path(hand, scenarios):
@@ -268,15 +298,21 @@ def test_solve_command_backend(tmp_path):
     made = cli("simulate", "-o", str(rec), "--motion", "free", "--duration", "3", "--seed", "2")
     assert made.returncode == 0, made.stderr
     outs = {}
-    for backend in ("placo", "batched"):
+    for backend in ("placo", "batched", "auto"):
         outs[backend] = tmp_path / f"{backend}.csv"
         run = cli("solve", str(rec), "-o", str(outs[backend]), "--no-progress", "-j", "1",
                   "--backend", backend)  # fmt: skip
         assert run.returncode == 0, run.stderr
+        ran = "placo" if backend == "placo" else "batched"  # auto: batched, the defaults
+        assert f"; {ran} backend)" in run.stdout, run.stdout
     a, b = read_table(outs["placo"]), read_table(outs["batched"])
     assert a.names == b.names
     for name in a.names:
         np.testing.assert_allclose(a[name], b[name], rtol=0, atol=1e-7, err_msg=name)
+    assert outs["auto"].read_bytes() == outs["batched"].read_bytes()
+    tracked = cli("solve", str(rec), "-o", str(tmp_path / "t.csv"), "--no-progress",
+                  "--track-alignment")  # fmt: skip
+    assert tracked.returncode == 0 and "; placo backend)" in tracked.stdout, tracked.stderr
     bad = cli("solve", str(rec), "-o", str(tmp_path / "x.csv"), "--solver", "dls",
               "--backend", "batched")  # fmt: skip
     assert bad.returncode == 2
@@ -337,3 +373,19 @@ def test_pipeline_jobs_run_in_threads_with_the_processes_numbers(hand, monkeypat
         np.testing.assert_array_equal(values, forked[name], err_msg=name)
     for name in hand.joint_names:
         np.testing.assert_allclose(threads[name], one[name], atol=DEFAULT_TOLERANCE, err_msg=name)
+
+
+def test_the_kernel_made_ready_is_the_one_a_solve_calls(hand, scenarios):
+    """batched_warm's first calls have the types a solve and the glove chain pass: the solve
+    after it compiles nothing more (one signature per entry point), and it runs in a thread."""
+    pytest.importorskip("numba", reason="numba: pip install -e '.[test]' (the fast extra)")
+    from coupled_ik.ik import batched_kernel, batched_warm
+
+    batched_warm.start().join()
+    assert batched_warm.ensure_ready()
+    kernels = (batched_kernel.run_chunks, batched_kernel.tip_errors, batched_kernel.chain_poses)
+    targets, valid, _ = _arrays(scenarios[0])
+    BatchedSolver(hand).solve_trajectory(targets, valid)
+    glove = GloveModel.default("right")
+    glove.fingertip_frames_batch(np.zeros((5000, len(glove.joint_names))))
+    assert [len(k.signatures) for k in kernels] == [1, 1, 1]

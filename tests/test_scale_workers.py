@@ -88,7 +88,8 @@ def _children(pid: int) -> list[int]:
 
 def _start_solve(rec: Path, out: Path) -> tuple[subprocess.Popen, list[int]]:
     proc = subprocess.Popen(
-        [*EXE, "solve", str(rec), "-o", str(out), "--jobs", "2", "--no-progress"],
+        # the placo backend: its chunks go to forked workers (batched: threads)
+        [*EXE, "solve", str(rec), "-o", str(out), "-j", "2", "--no-progress", "--backend", "placo"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -123,7 +124,8 @@ def test_cli_survives_a_worker_killed_by_sigkill(long_recording, tmp_path):
     assert "killed by SIGKILL); running it again" in stderr
     assert "Traceback" not in stderr
     expected = tmp_path / "expected.parquet"
-    assert main(["solve", str(long_recording), "-o", str(expected), "--jobs", "2"]) == 0
+    argv = ["solve", str(long_recording), "-o", str(expected), "--jobs", "2", "--backend", "placo"]
+    assert main(argv) == 0
     a, b = read_table(out), read_table(expected)
     assert len(a) == len(b) == 200_001
     for name in b.names:

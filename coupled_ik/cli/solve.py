@@ -11,6 +11,7 @@ from pathlib import Path
 from coupled_ik.cli import common
 from coupled_ik.errors import CoupledIKError
 from coupled_ik.ik import adaptive_use as adaptive
+from coupled_ik.ik import batched_warm
 from coupled_ik.ik.batched import BACKENDS
 from coupled_ik.io.exports.formats import EXPORT_FORMATS, default_output, write_export
 from coupled_ik.io.exports.rosbag import check_bag_path
@@ -87,11 +88,13 @@ def _run_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--backend",
         choices=BACKENDS,
-        default="placo",
-        help="what solves the recording: placo (default; the reference) or batched (the same "
-        "problem and iteration as array code: a numba kernel where the fast extra is "
-        "installed, its first run compiles it, else numpy; coupled solver only, no "
-        "alignment tracking; see benchmarks/results/batched.md)",
+        default="auto",
+        help="what solves the recording: auto (default: batched where it solves the problem "
+        "exactly, the coupled solver with settings it supports, a hand from a profile, no "
+        "alignment tracking; else placo), placo (the reference) or batched (the same "
+        "problem and iteration as array code, the same answers: a numba kernel where the "
+        "fast extra is installed, compiled once and cached, else numpy; see "
+        "benchmarks/results/batched.md); the line of each recording names the one that ran",
     )
     p.add_argument(
         "-j",
@@ -196,6 +199,9 @@ def _run(args: argparse.Namespace) -> int:
         common.load_sensors(args.sensors),
         backend=args.backend,
     )
+    tracking = args.track_alignment or args.track_rate is not None
+    if pipeline.backend_for(tracking) == "batched":
+        batched_warm.start()  # numba's kernel loaded while the recording is read
     progress = None if not args.no_progress else False
     failed: list[Path] = []
     warned = 0
@@ -343,6 +349,9 @@ def _solve_one(args, pipeline, rec_path: Path, out_path: Path, progress) -> int:
             raise CoupledIKError(f"{rec_path}: user column {clash[0]!r} is an output column")
         adaptive.write_solved(out_path, {**cols, **user}, summary.estimator, inputs=[rec_path])
         what = common.solver_text(pipeline.solver, rec.frame_rate)
+    backend = pipeline.backend_for()
+    if backend == "batched" or pipeline.solver.name == "coupled":  # PlaCo's problem: who ran
+        what += f"; {backend} backend"
     print(f"{rec_path} -> {out_path} ({what})")
     print("  " + summary.format().replace("\n", "\n  "))
     for text in warnings:

@@ -38,6 +38,7 @@ import numpy as np
 
 from coupled_ik import naming
 from coupled_ik.errors import CoupledIKError
+from coupled_ik.ik import batched_warm
 from coupled_ik.ik.backend import BRANCH_MARGIN, EstimatorSolver, mirror_joints
 from coupled_ik.ik.base import Solution, Targets, Trajectory, frame_count, tip_errors
 from coupled_ik.ik.batched_kinematics import DigitChains, forward
@@ -292,6 +293,7 @@ class BatchedSolver(NumpyLockstep, EstimatorSolver):
         (:func:`~.batched_kernel.run_chunks`): its seeds and prior weights prepared here."""
         from coupled_ik.ik import batched_kernel  # numba: loaded where a kernel runs
 
+        batched_warm.ensure_ready()  # compiled or loaded once, under the cache's file lock
         n, nj = len(valid), len(self.hand.joint_names)
         first, begin, end = (np.array([ch[k] for ch in chunks], dtype=np.int64) for k in range(3))
         warm = (first == 0) & (q_start is not None)
@@ -372,6 +374,7 @@ class BatchedSolver(NumpyLockstep, EstimatorSolver):
         if self.kernel == "numba":
             from coupled_ik.ik import batched_kernel  # numba: loaded where a kernel runs
 
+            batched_warm.ensure_ready()
             pos, rot = np.full((n, len(digits)), np.nan), np.full((n, len(digits)), np.nan)
             ks = np.array([DIGITS.index(d) for d in digits], dtype=np.int64)
             batched_kernel.tip_errors(
@@ -407,31 +410,53 @@ def _finger_value(coupling: Coupling, what: str, finger: str) -> float:
     return float(per_finger(finger)) if per_finger is not None else float(getattr(coupling, what))
 
 
-BACKENDS = ("placo", "batched")
+BACKENDS = ("auto", "placo", "batched")
 """The backends of an offline solve (``coupled-ik solve --backend``, ``Pipeline(backend=)``):
-the solver as given (PlaCo), or this module's :class:`BatchedSolver` on its estimator."""
+``auto`` (batched where it solves the problem exactly, else the solver as given), ``placo``
+(the solver as given) or ``batched`` (this module's :class:`BatchedSolver` on its estimator)."""
 
 
-def batch_backend(solver: Any, backend: str = "placo") -> Any:
+def batch_problem(solver: Any) -> str | None:
+    """Why the batched backend cannot solve ``solver``'s problem exactly, or None: a solver
+    other than :class:`~coupled_ik.ik.coupled.CoupledSolver`, an estimator feature
+    :class:`BatchedSolver` does not solve (:func:`unsupported`), or a hand without a profile
+    (its cold seed is the closed form)."""
+    if type(solver) is not CoupledSolver:
+        return f"the batched backend solves the coupled solver's estimator, not {solver.name!r}"
+    problem = unsupported(solver.estimator)
+    if problem is not None:
+        return f"BatchedSolver does not support {problem}; use the placo backend"
+    if solver.hand.profile is None:
+        return (
+            "BatchedSolver needs a hand generated from a profile (its cold seed is the "
+            "closed form); use the placo backend for a foreign URDF"
+        )
+    return None
+
+
+def batch_backend(solver: Any, backend: str = "auto") -> Any:
     """The solver that solves whole recordings for ``solver`` with ``backend``.
 
     ``"placo"``: ``solver`` itself. ``"batched"``: a :class:`BatchedSolver` on the same hand
     with ``solver``'s estimator, iteration cap, tolerance and reach tolerance; ``solver``
     must be a :class:`~coupled_ik.ik.coupled.CoupledSolver` (the other solvers have no
-    estimator to batch).
+    estimator to batch). ``"auto"``: batched where :func:`batch_problem` finds nothing in the
+    way (the same answers, ``benchmarks/results/batched.md``), else ``solver`` itself: never
+    an approximation.
 
     Raises:
-        CoupledIKError: an unknown backend, a solver it cannot batch, or an estimator
-            feature :class:`BatchedSolver` does not support.
+        CoupledIKError: an unknown backend; with ``"batched"``, a solver it cannot batch or
+            an estimator feature :class:`BatchedSolver` does not support.
     """
     if backend not in BACKENDS:
         raise CoupledIKError(f"unknown backend {backend!r}; valid: {', '.join(BACKENDS)}")
     if backend == "placo":
         return solver
-    if type(solver) is not CoupledSolver:
-        raise CoupledIKError(
-            f"the batched backend solves the coupled solver's estimator, not {solver.name!r}"
-        )
+    problem = batch_problem(solver)
+    if problem is not None:
+        if backend == "auto":
+            return solver
+        raise CoupledIKError(problem)
     return BatchedSolver(
         solver.hand,
         estimator=solver.estimator,

@@ -194,7 +194,8 @@ def solve_sequence(
             frame (it yields None; the batched backend needs the same digits on every frame).
         q0, predict, rate_hz: as :meth:`~coupled_ik.ik.base.Solver.solve_sequence`
             (``predict`` is refused by the batched backend).
-        backend: ``"placo"`` or ``"batched"``.
+        backend: ``"placo"``, ``"batched"`` or ``"auto"`` (batched where it solves
+            ``solver``'s problem exactly and ``predict`` is off, else placo).
 
     Raises:
         CoupledIKError: an unknown backend, a solver or setting the backend cannot batch,
@@ -202,7 +203,7 @@ def solve_sequence(
     """
     from coupled_ik.ik.batched import batch_backend  # lazy: ik.batched imports this module
 
-    batched = batch_backend(solver, backend)
+    batched = batch_backend(solver, "placo" if backend == "auto" and predict else backend)
     if batched is solver:
         return solver.solve_sequence(frames, q0, predict, rate_hz)
     frames = list(frames)

@@ -104,9 +104,11 @@ class SerialChain:
         block of frames compiled where numba is installed (the ``fast`` extra), the same
         arithmetic (:func:`~coupled_ik.ik.batched_kernel.chain_poses`)."""
         if q.shape[0] > _BLOCK and self.joints:
-            from coupled_ik.ik import batched_kernel  # lazy: numba, where a batch runs
+            from coupled_ik.ik import batched_warm  # lazy: numba, loaded where a batch runs
 
-            if batched_kernel.AVAILABLE:
+            if batched_warm.ensure_ready():  # numba: compiled or loaded once, under a lock
+                from coupled_ik.ik import batched_kernel  # lazy: as batched_warm
+
                 K = np.array([_skew(a) for a in self.axes])
                 KK = np.array([k @ k for k in K])  # as the numpy path squares them
                 out = np.empty((q.shape[0], 4, 4))

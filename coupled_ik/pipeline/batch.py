@@ -84,7 +84,7 @@ def check_backend(backend: str, tracking: bool) -> None:
     Raises:
         CoupledIKError: tracking asked of another backend.
     """
-    if tracking and backend != "placo":
+    if tracking and backend not in ("placo", "auto"):
         raise CoupledIKError(
             f"the {backend} backend does not support alignment tracking (it solves frame by "
             "frame); use the placo backend"
@@ -110,10 +110,11 @@ class Pipeline:
             residual is small, and the next frame's targets use its current estimate. See
             ``docs/drift.md`` for what it can and cannot see.
         backend: what solves whole recordings (:meth:`solve_recording`'s batch path):
+            ``"auto"`` (batched where it solves ``solver``'s problem exactly, else ``solver``),
             ``"placo"`` (``solver`` itself) or ``"batched"`` (a
             :class:`~coupled_ik.ik.batched.BatchedSolver` on ``solver``'s estimator,
             :func:`~coupled_ik.ik.batched.batch_backend`); frame by frame (streams, alignment
-            tracking) ``solver`` solves.
+            tracking) ``solver`` solves. :meth:`backend_for` says which one runs.
     """
 
     def __init__(
@@ -124,7 +125,7 @@ class Pipeline:
         T_palm_glove=None,
         sensors=None,
         alignment_tracker=None,
-        backend: str = "placo",
+        backend: str = "auto",
     ):
         if solver.hand is not hand:
             raise CoupledIKError("Pipeline: the solver must be built on the same hand model")
@@ -145,6 +146,15 @@ class Pipeline:
         self.alignment_tracker = alignment_tracker
         self.tracking_digits: tuple[str, ...] = TRACKING_DIGITS
         """Digits the alignment tracker learns from (all digits are still solved)."""
+
+    def backend_for(self, tracking: bool | None = None) -> str:
+        """The backend that solves a recording: ``"batched"`` or ``"placo"`` (``solver``
+        itself, frame by frame or in its own loop), with alignment tracking (None: as the
+        pipeline's tracker is set)."""
+        if tracking is None:
+            tracking = self.alignment_tracker is not None
+        batched = self.batch_solver is not self.solver and not tracking
+        return "batched" if batched else "placo"
 
     @property
     def alignment_tracker(self) -> AlignmentTracker | None:

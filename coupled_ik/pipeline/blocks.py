@@ -31,6 +31,7 @@ from coupled_ik.ik.adaptive_use import output_metadata
 from coupled_ik.io import table_write
 from coupled_ik.io.atomic import atomic_open
 from coupled_ik.io.recordings import Recording, read_recording, write_table
+from coupled_ik.io.table_read import _column_array
 from coupled_ik.io.table_write import check_output
 
 BLOCK_FRAMES = 50_000
@@ -79,8 +80,10 @@ def _floats(column) -> np.ndarray:
 
     if not (pa.types.is_floating(column.type) or pa.types.is_integer(column.type)):
         raise _CannotStream
-    values = column.to_numpy(zero_copy_only=False).astype(float, copy=False)
-    if pa.types.is_integer(column.type) and len(values) and np.abs(values).max() > 2**53:
+    # from the buffers, as the full reader (to_numpy of a column with nulls imports pandas)
+    as_float = column if column.type == pa.float64() else column.cast(pa.float64(), safe=False)
+    values = _column_array(pa.chunked_array([as_float]))
+    if pa.types.is_integer(column.type) and len(values) and np.fmax.reduce(np.abs(values)) > 2**53:
         raise _CannotStream  # beyond what a float64 holds exactly: the full reader says so
     return values
 

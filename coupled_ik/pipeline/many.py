@@ -28,6 +28,7 @@ import pyarrow as pa
 from tqdm import tqdm
 
 from coupled_ik.errors import CoupledIKError
+from coupled_ik.ik import batched_warm
 from coupled_ik.ik.adaptive_use import used
 from coupled_ik.io.recordings import read_table
 from coupled_ik.pipeline import dask_backend, manifest, parallel, parts
@@ -86,7 +87,7 @@ def pipeline_for(args: argparse.Namespace):
         solver = from_options.make_solver(args, hand)
         alignment = from_options.load_alignment(args, hand.side)
         sensors = from_options.load_sensors(args.sensors)
-        backend = getattr(args, "backend", "placo")
+        backend = getattr(args, "backend", "auto")
         pipelines[key] = Pipeline(hand, glove, solver, alignment, sensors, backend=backend)
     return pipelines[key]
 
@@ -163,8 +164,9 @@ def solve_many(
         dask_local: start a Dask LocalCluster of this many workers on 127.0.0.1 instead.
         format: ``"csv"`` or ``"parquet"`` for every output (default: the input's).
         force: solve everything again, manifests or not.
-        backend: ``"placo"`` or ``"batched"`` (``Pipeline``'s backend; None: the one in
-            ``options``, default placo); the manifest records it.
+        backend: ``"auto"``, ``"placo"`` or ``"batched"`` (``Pipeline``'s backend; None: the
+            one in ``options``, default auto); the manifest records it and the one that ran
+            (its ``estimator`` record's ``backend``).
         options: solver and model options as on ``coupled-ik solve``'s command line, or
             their parsed namespace.
         progress: one bar over all recordings (None: only on a terminal).
@@ -204,7 +206,9 @@ def solve_many(
 
 
 def _run_local(work: Work) -> None:
-    pipeline_for(work.args)  # built once here, inherited by the forked workers
+    pipeline = pipeline_for(work.args)  # built once here, inherited by the forked workers
+    if pipeline.backend_for(_sequential(work.args)) == "batched":
+        batched_warm.ensure_ready()  # numba's kernel loaded once, before the fork
     parallel.map_tasks(work.call, work.items, work.workers, work.bar.frames, work.finished)
 
 

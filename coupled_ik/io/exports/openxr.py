@@ -41,7 +41,6 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from coupled_ik.errors import UnknownNameError
 from coupled_ik.io.exports.skeleton import (
@@ -133,6 +132,8 @@ class HandJointLocations:
     def pose(self, frame: int, joint: str) -> np.ndarray:
         """``T_base_joint`` (4x4, m) of one joint in one frame."""
         v = self.values[frame, JOINT_NAMES.index(joint)]
+        from scipy.spatial.transform import Rotation  # lazy: SciPy off coupled-ik's start-up
+
         T = np.eye(4)
         T[:3, :3] = Rotation.from_quat(v[3:7]).as_matrix()
         T[:3, 3] = v[:3]
@@ -175,6 +176,8 @@ def hand_joint_locations(
             Rw, pw = R[:, 1], P[:, 1]
             P = np.einsum("nji,nkj->nki", Rw, P - pw[:, None])
             R = np.einsum("nji,nkjl->nkil", Rw, R)
+        from scipy.spatial.transform import Rotation  # lazy: SciPy off coupled-ik's start-up
+
         quat = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_quat(canonical=True)
         values[ok, :, :3] = P
         values[ok, :, 3:7] = quat.reshape(-1, len(JOINT_NAMES), 4)

@@ -41,7 +41,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from coupled_ik.errors import CoupledIKError, ModelError
 from coupled_ik.io.exports.skeleton import solved_angles
@@ -259,6 +258,8 @@ class RosbagWriter:
         P, C = poses[self._parents], poses[self._children]
         R = np.einsum("nji,njk->nik", P[:, :3, :3], C[:, :3, :3])  # R_parent_child
         t = np.einsum("nji,nj->ni", P[:, :3, :3], C[:, :3, 3] - P[:, :3, 3])
+        from scipy.spatial.transform import Rotation  # lazy: SciPy off coupled-ik's start-up
+
         quat = Rotation.from_matrix(R).as_quat()  # one call for every joint: x, y, z, w
         tf = types["tf2_msgs/msg/TFMessage"](
             transforms=[

@@ -200,19 +200,21 @@ def _children_cpu() -> float:
 
 
 def startup(rounds: int = 3) -> dict:
-    """Interpreter start and the imports of ``coupled-ik solve --backend batched`` (the CLI,
-    numba and the kernel's compile cache, pyarrow): the best of ``rounds`` runs of
-    ``coupled-ik solve --help`` and of a one-frame solve's imports, wall seconds."""
-    code = (
-        "import coupled_ik.cli.app, coupled_ik.ik.batched_kernel, pyarrow.csv; "
-        "coupled_ik.cli.app.build_parser()"
-    )
-    walls = []
-    for _ in range(rounds):
-        t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
-        walls.append(time.perf_counter() - t0)
-    return {"imports_s": min(walls), "load": load_average()}
+    """Interpreter start and the imports of ``coupled-ik solve`` (the CLI and pyarrow), then
+    with the batched kernel made ready too (numba and the kernel's compile cache loaded, in
+    the foreground; solve loads it in a thread while it reads): the best of ``rounds`` runs
+    of each, wall seconds."""
+    cli = "import coupled_ik.cli.app, pyarrow.csv; coupled_ik.cli.app.build_parser()"
+    ready = "from coupled_ik.ik import batched_warm; batched_warm.ensure_ready()"
+    out = {}
+    for key, code in (("imports_s", cli), ("kernel_ready_s", f"{cli}; {ready}")):
+        walls = []
+        for _ in range(rounds):
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
+            walls.append(time.perf_counter() - t0)
+        out[key] = min(walls)
+    return {**out, "load": load_average()}
 
 
 # -- 3. solve alone --------------------------------------------------------------------------------
@@ -292,6 +294,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="only part 1, into results/<stem>_agreement.json")  # fmt: skip
     p.add_argument("--agreement-from", type=Path, metavar="JSON",
                    help="part 1 from an --agreement-only run (its code, date named)")  # fmt: skip
+    p.add_argument("--out", type=Path, default=RESULTS,
+                   help="folder of the results (default benchmarks/results)")  # fmt: skip
     args = p.parse_args(argv)
     size = QUICK if args.quick else FULL
     stem = "batched_quick" if args.quick else "batched"
@@ -311,8 +315,8 @@ def main(argv: list[str] | None = None) -> int:
         result["agreement"] = agreement("quick" if args.quick else "full")
     if args.agreement_only:
         result["load_end"], result["seconds"] = load_average(), time.perf_counter() - t0
-        RESULTS.mkdir(exist_ok=True)
-        (RESULTS / f"{stem}_agreement.json").write_text(json.dumps(result, indent=1))
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / f"{stem}_agreement.json").write_text(json.dumps(result, indent=1))
         return 0
     result["startup"] = startup()
     with tempfile.TemporaryDirectory() as tmp:
@@ -322,10 +326,9 @@ def main(argv: list[str] | None = None) -> int:
         result["profile"] = profile(rec, work / "profiled.csv")
     result["load_end"] = load_average()
     result["seconds"] = time.perf_counter() - t0
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / f"{stem}.json").write_text(json.dumps(result, indent=1))
-
-    write_report(result, RESULTS / f"{stem}.md", RESULTS / f"{stem}.png")
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / f"{stem}.json").write_text(json.dumps(result, indent=1))
+    write_report(result, args.out / f"{stem}.md", args.out / f"{stem}.png")
     return 0
 
 

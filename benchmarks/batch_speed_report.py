@@ -193,8 +193,15 @@ def _startup(result: dict) -> list[str]:
     s = result.get("startup")
     if not s:
         return []
+    ready = s.get("kernel_ready_s")
+    tail = (
+        f"; with the batched kernel made ready as well (numba and its compile cache, which solve "
+        f"loads in a thread while it reads the recording): {ready:.2f} s"
+        if ready is not None
+        else ""
+    )
     return [
         "",
-        f"Interpreter start and imports of the command (the CLI, numba, pyarrow; the best of 3): "
-        f"{s['imports_s']:.2f} s (load {s['load']}), part of every end-to-end run.",
+        f"Interpreter start and imports of the command (the CLI, pyarrow; the best of 3): "
+        f"{s['imports_s']:.2f} s{tail} (load {s['load']}), part of every end-to-end run.",
     ]

@@ -90,7 +90,8 @@ def _solve(name, solver, ctx, rec, path, jobs=1):
     returns (errors by joint type, seconds)."""
     hand, glove, T_palm_glove, rec_path, progress = ctx
     t0 = time.perf_counter()
-    pipeline = Pipeline(hand, glove, solver, T_palm_glove)
+    # each solver's own loop (placo: PlaCo's; the batched backend's first run compiles it)
+    pipeline = Pipeline(hand, glove, solver, T_palm_glove, backend="placo")
     solved, summary = pipeline.solve_recording(rec, progress=progress, label=name, jobs=jobs)
     if path is not None:
         write_table(path, solved, inputs=[rec_path])

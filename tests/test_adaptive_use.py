@@ -120,6 +120,7 @@ def test_solve_auto_on_each_backend_says_what_it_learned_in_the_output(recording
         assert "learned from the recording: noise: fingertip position" in texts[backend]
         assert "(from 301 frames, " in texts[backend]
         assert "given: temporal prior " in texts[backend]
+        assert "the same values, fixed: --noise " in texts[backend]
     a, b = records["placo"], records["batched"]
     a.pop("backend"), b.pop("backend")
     assert _same_values(a, b)
@@ -210,3 +211,58 @@ def test_the_parts_of_a_long_recording_join_with_the_record(tmp_path):
         write_table(piece, {"time": [float(k)]}, metadata=meta)
     parts.join(tmp_path / "whole.parquet", pieces)
     assert au.read_used(tmp_path / "whole.parquet") == {"format": 1, "solver": "coupled"}
+
+
+def _solver_args(*words):
+    import argparse
+
+    from coupled_ik.cli import common
+
+    p = argparse.ArgumentParser()
+    common.add_solver_arguments(p)
+    return p.parse_args(list(words))
+
+
+def test_every_learned_value_can_be_given_as_a_number():
+    args = _solver_args(
+        "--noise", "1.2,2.5,inf,40", "--coupling", "5,inf,7,8",
+        "--coupling-ratio", "0.6", "0.7", "0.8", "0.9",
+    )  # fmt: skip
+    est = ad.Estimator.from_args(args)
+    assert (est.sigma_position_mm, est.sigma_orientation_deg) == (1.2, 2.5)
+    assert (est.sigma_yaw_deg, est.sigma_roll_deg) == (math.inf, 40.0)
+    assert est.coupling.sigmas() == {"index": 5.0, "middle": math.inf, "ring": 7.0, "little": 8.0}
+    assert est.coupling.ratios() == {"index": 0.6, "middle": 0.7, "ring": 0.8, "little": 0.9}
+    for words, says in [
+        (("--noise", "1,2,3"), "--noise: expected auto or MM,DEG"),
+        (("--noise", "inf,2"), "--noise: expected"),
+        (("--coupling", "5,6"), "--coupling: expected auto, a spread"),
+        (("--coupling", "inf"), "--coupling: expected"),
+        (("--coupling", "5,6,7,-1"), "--coupling: expected"),
+    ]:
+        with pytest.raises(CoupledIKError, match=says):
+            ad.Estimator.from_args(_solver_args(*words))
+
+
+def test_learned_values_read_back_and_fixed_with_the_printed_options(recording):
+    """What solve prints as the options that fix the learned values gives that estimator
+    back (to the 4 significant digits printed)."""
+    from coupled_ik.pipeline.summary import options_text
+
+    hand = HandModel.default("right")
+    pipeline = Pipeline(hand, GloveModel.default(side="right"), CoupledSolver(hand))
+    fit = au.fit_pipeline(pipeline, read_recording(recording), ("noise", "coupling"))
+    learned = au.estimator_record(fit.pipeline.solver.estimator, fit.learned)
+    words = options_text(learned, fit.learned).split()
+    fixed = au.estimator_record(ad.Estimator.from_args(_solver_args(*words)))
+    for group in ("noise", "coupling"):
+        learned[group].pop("learned"), fixed[group].pop("learned")
+
+    def close(a, b):
+        if isinstance(a, dict):
+            return all(close(a[k], b[k]) for k in a)
+        if isinstance(a, float):
+            return b is not None and math.isclose(a, b, rel_tol=1e-3)
+        return a == b
+
+    assert close(learned, fixed) and close(fixed, learned)

@@ -160,10 +160,13 @@ COUPLING_OPTIONS = (
     ),
     option(
         "--coupling",
-        metavar="auto|DEG",
-        help="the coupling's spread: a number (degrees, as --coupling-sigma), or auto: each "
-        "finger's ratio and spread learned from the recording (coupled_ik.ik.adaptive; solve "
-        "only), the summary says what was learned; default: the fixed prior",
+        metavar="auto|DEG[,DEG,DEG,DEG]",
+        help="the coupling's spread: a number (degrees, as --coupling-sigma), four (index, "
+        "middle, ring, little; inf: that finger uncoupled), or auto: each finger's ratio and "
+        "spread learned from the recording (coupled_ik.ik.adaptive; solve only); the summary "
+        "says what was learned and the options that fix it, the output records it (a Parquet "
+        "output's metadata, a CSV output's OUT.estimator.json; docs/formats.md); default: "
+        "the fixed prior",
     ),
     option("--no-coupling", action="store_true", help="turn the PIP-DIP coupling off"),
 )
@@ -200,11 +203,13 @@ UNCERTAINTY_OPTIONS = (
     ),
     option(
         "--noise",
-        metavar="auto|MM,DEG",
+        metavar="auto|MM,DEG|MM,FLEX,YAW,ROLL",
         help="the glove's noise: MM,DEG (fingertip position sigma in mm, flexion orientation "
-        "sigma in degrees), or auto: the position and per-axis orientation sigmas learned from "
-        "the recording's residuals, never below the defaults (coupled_ik.ik.adaptive; solve "
-        "only); default: the fixed priors",
+        "sigma in degrees), MM,FLEX,YAW,ROLL (the orientation sigma per axis, degrees; inf "
+        "ignores one), or auto: the position and per-axis orientation sigmas learned from "
+        "the recording's residuals, never below the defaults nor below --sigma-position-mm / "
+        "--sigma-orientation-deg if given (coupled_ik.ik.adaptive; solve only), recorded as "
+        "--coupling auto is; default: the fixed priors",
     ),
     option(
         "--no-motion-prior",

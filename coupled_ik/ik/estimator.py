@@ -29,6 +29,7 @@ from typing import Any
 
 from coupled_ik.errors import CoupledIKError
 from coupled_ik.ik.coupling import DEFAULT_COUPLING, Coupling
+from coupled_ik.ik.estimator_values import NOISE_FIELDS, coupling_spreads, noise_sigmas
 from coupled_ik.naming import LONG_FINGERS
 
 _DEG = math.pi / 180.0
@@ -416,7 +417,7 @@ def _coupling(args: argparse.Namespace) -> Coupling:
     if given is not None and given != AUTO:
         if "sigma_deg" in kw:
             raise CoupledIKError("--coupling DEG and --coupling-sigma exclude each other")
-        kw["sigma_deg"] = _number(given, "--coupling", "auto or a spread in degrees > 0")
+        kw["sigma_deg"] = coupling_spreads(given)
     robust = getattr(args, "coupling_robust", None)
     if robust is not None:
         kw["robust"] = None if robust == "none" else robust
@@ -428,31 +429,16 @@ def _coupling(args: argparse.Namespace) -> Coupling:
         raise CoupledIKError(f"coupling options: {exc}") from None
 
 
-def _number(text: str, option: str, expected: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise CoupledIKError(f"{option}: expected {expected}, got {text!r}")
-    return value
-
-
 def _noise_numbers(args: argparse.Namespace, kw: Mapping[str, Any]) -> dict[str, float]:
-    """The sigmas of ``--noise MM,DEG`` (fingertip position, mm; flexion orientation, deg);
-    ``{}`` for ``auto`` or without it."""
+    """The sigmas of ``--noise MM,DEG`` or ``MM,FLEX,YAW,ROLL``
+    (:func:`~coupled_ik.ik.estimator_values.noise_sigmas`); ``{}`` for ``auto`` or without it."""
     given = getattr(args, "noise", None)
     if given is None or given == AUTO:
         return {}
-    expected = "auto or MM,DEG (fingertip position sigma in mm, orientation sigma in deg)"
-    parts = str(given).split(",")
-    if len(parts) != 2:
-        raise CoupledIKError(f"--noise: expected {expected}, got {given!r}")
-    for field in ("sigma_position_mm", "sigma_orientation_deg"):
+    for field in NOISE_FIELDS[:2]:
         if field in kw:
             raise CoupledIKError(f"--noise MM,DEG and {_OPTIONS[field]} exclude each other")
-    mm, deg = (_number(x, "--noise", expected) for x in parts)
-    return {"sigma_position_mm": mm, "sigma_orientation_deg": deg}
+    return noise_sigmas(given)
 
 
 def _inverse_variance(sigma_deg: float) -> float:

@@ -12,6 +12,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from coupled_ik.ik.base import Trajectory
+from coupled_ik.ik.coupling import DEFAULT_COUPLING
 
 
 @dataclasses.dataclass
@@ -170,6 +171,40 @@ def _deg(x: float | None, digits: int = 2) -> str:
     return "inf" if x is None else f"{x:.{digits}f}"
 
 
+def _num(x: float | None) -> str:
+    return "inf" if x is None else f"{x:.4g}"
+
+
+def options_text(record: dict[str, Any], groups: Iterable[str]) -> str:
+    """``coupled-ik solve`` options that fix the values of an estimator record in the
+    ``groups`` named (to 4 significant digits): ``--noise MM,FLEX,YAW,ROLL``,
+    ``--coupling-ratio`` and ``--coupling`` per finger (or ``--no-coupling``),
+    ``--sigma-motion-deg``."""
+    words = []
+    for group in groups:
+        value = record.get(_GROUPS[group])
+        if group == "noise":
+            axes = ("position_mm", "orientation_deg", "yaw_deg", "roll_deg")
+            words.append("--noise " + ",".join(_num(value[f"sigma_{k}"]) for k in axes))
+        elif group == "coupling" and value is None:
+            words.append("--no-coupling")
+        elif group == "coupling":
+            fingers = value["fingers"].values()
+            words.append("--coupling-ratio " + " ".join(_num(v["ratio"]) for v in fingers))
+            words.append("--coupling " + ",".join(_num(v["sigma_deg"]) for v in fingers))
+            if (value["robust"], value["scale"]) != (
+                DEFAULT_COUPLING.robust,
+                DEFAULT_COUPLING.scale,
+            ):
+                robust = value["robust"] or "none"
+                words.append(f"--coupling-robust {robust} --coupling-scale {value['scale']:g}")
+        elif value["sigma_deg_per_frame"] is None:
+            words.append("--no-motion-prior")
+        else:
+            words.append(f"--sigma-motion-deg {_num(value['sigma_deg_per_frame'])}")
+    return " ".join(words)
+
+
 def estimator_lines(record: dict[str, Any], learn_elapsed: float = 0.0) -> list[str]:
     """The summary's lines of an estimator record: what was learned from the recording
     (from how many frames, in how many solves and seconds) and what was given."""
@@ -185,6 +220,7 @@ def estimator_lines(record: dict[str, Any], learn_elapsed: float = 0.0) -> list[
             f"{how.get('frames', 0)} frames, {how.get('solves', 0)} solves, "
             f"{learn_elapsed:.2f} s)"
         )
+        lines.append(f"  the same values, fixed: {options_text(record, learned)}")
     if given:
         lines.append("given: " + estimator_text(record, given))
     return lines

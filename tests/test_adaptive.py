@@ -238,11 +238,16 @@ def test_resolution_sees_white_target_noise_and_floors_a_cold_adapt(hand, free):
     noisy = _targets(hand, free, 1.0, 2.0)
     sp, so = resolution(noisy)
     assert sp == pytest.approx(1.0, rel=0.15) and so[0] == pytest.approx(2.0, rel=0.15)
-    # a cold solve's fit absorbs the position noise: without the floor it falls to the
-    # hard floor; with it the learned sigma is at least the data's resolution
+    # a cold solve's fit absorbs the position noise: the learned sigma is at least the
+    # data's resolution, and near the truth
     res = ad.adapt(lambda e: BatchedSolver(hand, estimator=e), hand, noisy, cold=True, rate_hz=RATE)
-    assert res.estimator.sigma_position_mm >= sp
-    fit_alone = ad.estimate_noise(
-        ad.residuals(hand, noisy, res.trajectory.q, res.estimator, warm=False), res.estimator
-    )
-    assert fit_alone.sigma_position_mm < 0.5 * sp
+    assert sp <= res.estimator.sigma_position_mm < 1.3
+
+
+def test_noise_scale_leaves_out_the_residuals_the_fit_absorbed():
+    rng = np.random.default_rng(0)
+    h = np.r_[np.full(2000, 0.5), np.full(8000, 0.97)]  # most residuals nearly absorbed
+    r = rng.normal(size=h.size) * np.sqrt(1.0 - h) * 2.0  # sigma 2: E[r^2] = sigma^2 (1 - h)
+    assert ad.robust_scale(r, h) == pytest.approx(2.0, rel=0.05)
+    # with too few left below the cap, all of them, capped: an underestimate
+    assert ad.robust_scale(r[1995:], h[1995:]) < 1.5

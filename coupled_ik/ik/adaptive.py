@@ -9,8 +9,9 @@ fingertip's local axes, rad) and the digit's linearized problem (Jacobian ``J``,
 residual's leverage ``h = diag(W J (J^T W J + P)^-1 J^T)``: the share of a component's noise the
 fitted joints absorb. For a linear Gaussian model ``E[r^2] = sigma^2 (1 - h)``, the degrees of
 freedom the fit leaves. The noise estimate is the MAD scale of the leverage-corrected
-residuals ``r / sqrt(1 - h)`` (1.4826 x the median absolute value): a slipped glove or a few bad
-frames do not inflate it. Solving with the new sigmas changes ``h``, so :func:`adapt` repeats
+residuals ``r / sqrt(1 - h)`` (1.4826 x the median absolute value) over those whose leverage
+is at most :data:`LEVERAGE_CAP` (:func:`robust_scale`): a slipped glove or a few bad frames do
+not inflate it. Solving with the new sigmas changes ``h``, so :func:`adapt` repeats
 solve and estimate until the sigmas are stable (an EM iteration).
 
 A cold-started recording (every frame solved alone, no temporal prior) leaves its residuals
@@ -78,8 +79,11 @@ FLOOR_ORIENTATION_DEG = 0.2
 CEILING_ORIENTATION_DEG = 60.0
 """The largest learned orientation sigma (deg): beyond it an axis carries no information."""
 LEVERAGE_CAP = 0.9
-"""Leverages are capped here: a component the fit absorbs almost fully says little of its
-noise, and ``1 / sqrt(1 - h)`` would amplify its rounding."""
+"""A residual whose leverage is above this is left out of the noise estimate
+(:func:`robust_scale`): a component the fit absorbs almost fully says little of its noise,
+and ``1 / sqrt(1 - h)`` would amplify its rounding."""
+MIN_RESIDUALS = 10
+"""The fewest residuals below :data:`LEVERAGE_CAP` a noise estimate uses alone."""
 
 DETERMINED_DIP_DEG = 6.0
 """A frame's DIP is well determined where its posterior standard deviation from the data alone
@@ -115,12 +119,23 @@ LEARNABLE = ("noise", "coupling", "motion")
 
 def robust_scale(r: np.ndarray, h: np.ndarray) -> float:
     """The noise scale of residuals ``r`` with leverages ``h``: the MAD scale (1.4826 x the
-    median absolute value) of the leverage-corrected residuals ``r / sqrt(1 - h)`` (``h``
-    capped at :data:`LEVERAGE_CAP`); NaN without any."""
+    median absolute value) of the leverage-corrected residuals ``r / sqrt(1 - h)``, over the
+    residuals whose leverage is at most :data:`LEVERAGE_CAP` (all of them, capped, where
+    fewer than :data:`MIN_RESIDUALS` are); NaN without any.
+
+    Those beyond the cap are left out rather than capped: the fit absorbed nearly all of their
+    noise, and a capped correction under-corrects them, which pulled the estimate below the
+    truth wherever most of the residuals are such (a weak temporal prior at a low frame rate).
+    Which residuals have a high leverage depends on the problem, not on their noise, so the
+    selection leaves the corrected residuals' scale unbiased."""
     r = np.asarray(r, dtype=float).ravel()
     if not r.size:
         return math.nan
-    h = np.minimum(np.asarray(h, dtype=float).ravel(), LEVERAGE_CAP)
+    h = np.asarray(h, dtype=float).ravel()
+    keep = h <= LEVERAGE_CAP
+    if keep.sum() >= MIN_RESIDUALS:
+        r, h = r[keep], h[keep]
+    h = np.minimum(h, LEVERAGE_CAP)
     return float(_MAD * np.median(np.abs(r) / np.sqrt(1.0 - h)))
 
 

@@ -36,7 +36,7 @@ class Residuals:
 
     Attributes:
         position: (M, 3) fingertip position residuals (m) of M (frame, digit) pairs.
-        position_leverage: (M, 3) their leverages (dimensionless, [0, LEVERAGE_CAP]).
+        position_leverage: (M, 3) their leverages (dimensionless, [0, 1]).
         orientation: (M, 3) orientation residuals (rad) per axis (flexion, yaw, roll).
         orientation_leverage: (M, 3) their leverages.
         dip_sd: ``{finger: (K,) rad}`` the DIP's data posterior standard deviation per frame.

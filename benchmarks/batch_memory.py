@@ -10,8 +10,9 @@ Run from the repository root (``nice``: it takes a while)::
 Each recording is a simulated 100 001-frame recording repeated with shifted times, written a
 repetition at a time (Parquet row groups of 100 001 frames; CSV through pyarrow's writer),
 and deleted after its runs. Each run is the real command in a fresh Python
-(``benchmarks.batch.run_measured``); its peak RSS (``ru_maxrss``) is that of the command's
-process, and with ``--jobs 2`` also that of its largest worker. The target: the peak flat
+(``benchmarks.batch.run_measured``), after one unmeasured run that fills numba's kernel cache
+(a fresh install's first run compiles it); its peak RSS (``ru_maxrss``) is that of the
+command's process, and with ``--jobs 2`` also that of its largest worker. The target: the peak flat
 within 20 % from 10^5 frames up (the spread of the peaks from 10^5 up, against the peak at
 10^5).
 """
@@ -53,6 +54,11 @@ def tile_csv(base: Path, out: Path, frames: int) -> None:
 def measure(work: Path, sizes, formats, jobs, backend: str) -> list[dict]:
     base = work / "base.parquet"
     simulate(base, 1000.0, 7)  # 100 001 frames
+    warm = work / "warm.parquet"
+    tile(base, warm, 10_000)
+    # numba compiles the batched kernel on an install's first run (its peak is the compiler's):
+    # once here, unmeasured, so that every row loads it from the cache as a user's run does
+    run_measured(["batch", str(warm), "-o", str(work / "warm"), "--backend", backend])
     rows = []
     for fmt in formats:
         for n in sizes:

@@ -125,6 +125,18 @@ def test_a_killed_batch_worker_is_rerun_and_a_second_death_is_a_failed_task(tmp_
     assert capsys.readouterr().err.count("running it again") == 2  # items 1 and 2, once each
 
 
+def test_the_local_workers_are_a_pool_forked_once():
+    def fn(item, report):
+        report(1)
+        return os.getpid(), os.getppid()
+
+    seen = []
+    out = parallel.map_tasks(fn, list(range(12)), 2, progress=seen.append, poll_s=0.01)
+    pids = {pid for pid, _ in out}
+    assert len(pids) == 2 and os.getpid() not in pids  # two workers took all twelve
+    assert {parent for _, parent in out} == {os.getpid()} and sum(seen) == 12
+
+
 def test_solve_of_several_recordings_into_a_folder_is_resumable(inputs, tmp_path, capsys):
     out = tmp_path / "out"
     recs = [str(inputs / "p1" / "a.csv"), str(inputs / "p1" / "b.parquet")]

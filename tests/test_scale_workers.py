@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from coupled_ik.cli import main
-from coupled_ik.io.recordings import read_table
-from coupled_ik.pipeline import parallel
+from coupled_ik.io.recordings import read_table, write_table
+from coupled_ik.pipeline import manifest, parallel
 
 pytestmark = pytest.mark.skipif(not parallel.can_fork(), reason="needs fork (Linux)")
 
@@ -143,3 +143,39 @@ def test_killing_the_parent_ends_its_workers(long_recording, tmp_path):
     assert not any(_alive(k) for k in kids), "workers outlived their parent"
     assert "BrokenPipeError" not in stderr and "Traceback" not in stderr
     assert not out.exists()
+
+
+def test_ctrl_c_in_a_batch_leaves_only_outputs_that_are_done(tmp_path):
+    """SIGINT to a batch on two pool workers: exit 130, the workers gone, and every output
+    that exists complete with its manifest; no temporary or part file left."""
+    src = tmp_path / "src.parquet"
+    assert main(["simulate", "-o", str(src), "--motion", "free", "--duration", "60"]) == 0
+    rec = read_table(src)
+    (tmp_path / "in").mkdir()
+    for k in range(8):
+        write_table(tmp_path / "in" / f"r{k}.parquet", {n: rec[n] for n in rec.names})
+    out = tmp_path / "out"
+    argv = ["batch", str(tmp_path / "in"), "-o", str(out), "-j", "2", "--no-progress"]
+    proc = subprocess.Popen(
+        [*EXE, *argv, "--backend", "placo"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    deadline = time.monotonic() + 300
+    while not list(out.rglob("*.manifest.json")) and time.monotonic() < deadline:
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+    kids = _children(proc.pid)
+    assert len(kids) == 2  # the pool's workers, forked once
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert not any(_alive(k) for k in kids)
+    outputs = sorted(out.glob("*_solved.parquet"))
+    assert 1 <= len(outputs) < 8
+    for path in outputs:
+        assert manifest.read_manifest(path)["frames"] == len(read_table(path)) == len(rec)
+    left = [p.name for p in out.iterdir() if p.name.startswith(".")]
+    assert not left, left

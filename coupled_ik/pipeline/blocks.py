@@ -43,16 +43,21 @@ class _CannotStream(Exception):
     """The streaming reader cannot judge this file like the full reader: read it whole."""
 
 
-def iter_blocks(path: Path, block: int = BLOCK_FRAMES) -> Iterator[Recording]:
+def iter_blocks(
+    path: Path, block: int = BLOCK_FRAMES, first_row_group: int = 0
+) -> Iterator[Recording]:
     """Recordings of at most ``block`` frames (CSV: about that many) in file order, with the
-    schema checked and time finite and strictly increasing across blocks.
+    schema checked and time finite and strictly increasing across blocks; a Parquet file's
+    row groups before ``first_row_group`` are not read (a chunk of a batch's long recording:
+    :mod:`coupled_ik.pipeline.parts`).
 
     Raises:
         _CannotStream: anything the full reader reports with a better message.
     """
     from coupled_ik.io.recordings import _check_recording_schema  # the reader's own check
 
-    batches = _parquet_batches(path, block) if path.suffix.lower() == ".parquet" else None
+    parquet = path.suffix.lower() == ".parquet"
+    batches = _parquet_batches(path, block, first_row_group) if parquet else None
     if batches is None:
         batches = _csv_batches(path, block)
     last = -math.inf
@@ -88,7 +93,7 @@ def _floats(column) -> np.ndarray:
     return values
 
 
-def _parquet_batches(path: Path, block: int):
+def _parquet_batches(path: Path, block: int, first_row_group: int = 0):
 
     try:
         pf = pq.ParquetFile(path, page_checksum_verification=True)  # as the full reader
@@ -96,7 +101,7 @@ def _parquet_batches(path: Path, block: int):
         raise _CannotStream from exc
     # Row group by row group: ParquetFile.iter_batches's memory grows with the file's length
     # (measured in benchmarks/results/batch.md), one row group's does not.
-    for i in range(pf.metadata.num_row_groups):
+    for i in range(first_row_group, pf.metadata.num_row_groups):
         yield from pf.read_row_group(i).to_batches(max_chunksize=block)
 
 

@@ -4,8 +4,9 @@ each with a manifest so that a rerun skips what is done (:func:`solve_many`).
 The inputs and their outputs are found by :mod:`coupled_ik.pipeline.inputs`. A task is one
 recording, or a chunk of a long one (:mod:`coupled_ik.pipeline.parts`): read it, solve it,
 write its output atomically, then its manifest (:mod:`coupled_ik.pipeline.manifest`). Tasks
-run in forked local workers (:func:`coupled_ik.pipeline.parallel.map_tasks`: a killed
-worker's task is run once more, then reported) or on a Dask cluster
+run on a pool of long-lived forked local workers
+(:func:`coupled_ik.pipeline.parallel.map_tasks`: a killed worker's task is run once more, then
+reported) or on a Dask cluster
 (:mod:`coupled_ik.pipeline.dask_backend`). A recording that fails is reported with its path
 and reason and does not stop the others.
 """
@@ -171,9 +172,10 @@ def solve_many(
             their parsed namespace.
         progress: one bar over all recordings (None: only on a terminal).
 
-    A task is a recording, or a chunk of a long one (:mod:`coupled_ik.pipeline.parts`: at
-    most ``parts.CHUNK_FRAMES`` frames each; a lone recording is split into one chunk per
-    worker; with one worker nothing is split), the same tasks on both backends.
+    A task is a recording, or a chunk of a long one (:mod:`coupled_ik.pipeline.parts`:
+    ``parts.CHUNK_FRAMES`` frames each, fewer where a lone recording needs one chunk per
+    worker; with one worker nothing is split), the same tasks on both backends. The local
+    workers are forked once (the pipeline built here first) and take task after task.
 
     It calls :func:`limit_heap_growth`, which changes the process for good (pyarrow's memory
     pool, glibc's mmap threshold): a notebook that runs it keeps those settings.
@@ -209,7 +211,10 @@ def _run_local(work: Work) -> None:
     pipeline = pipeline_for(work.args)  # built once here, inherited by the forked workers
     if pipeline.backend_for(_sequential(work.args)) == "batched":
         batched_warm.ensure_ready()  # numba's kernel loaded once, before the fork
-    parallel.map_tasks(work.call, work.items, work.workers, work.bar.frames, work.finished)
+    labels = [work.label(item) for item in work.items]
+    parallel.map_tasks(
+        work.call, work.items, work.workers, work.bar.frames, work.finished, labels=labels
+    )
 
 
 class Work:
@@ -252,6 +257,11 @@ class Work:
     def frames_of(self, item) -> int:
         i, k = item
         return self.tasks[i].frames if k is None else self.splits[i][1][k].frames
+
+    def label(self, item) -> str:
+        """The recording (and the chunk's frames) of ``item``, for messages."""
+        i, k = item
+        return str(self.tasks[i] if k is None else self.splits[i][1][k])
 
     def job(self, item) -> functools.partial:
         """Item ``item`` as a picklable call ``job(report=...)`` (:func:`run_item`)."""

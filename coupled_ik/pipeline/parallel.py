@@ -5,16 +5,21 @@ not picklable) and the data, so nothing but the results crosses a process bounda
 fork is not available (or inside a daemonic worker, which may not have children) the chunks
 run one after the other in this process.
 
-Each chunk has a process of its own, watched through its sentinel: a worker that dies without
-a result (``kill -9``, the OOM killer) has its chunk run once more in a new process, and a
-second death raises :class:`WorkerDied` naming the chunk and the signal. On Linux every
-worker asks the kernel for SIGKILL when its parent dies (``PR_SET_PDEATHSIG``), so a killed
-parent leaves no orphans behind; a worker whose parent is gone exits quietly instead of
-printing a BrokenPipeError.
+The workers are long-lived (:class:`_Pool`): each takes call after call by index over its pipe
+and sends the results back, so a batch of many short recordings forks a process per worker,
+not per recording. Each is watched through its sentinel: a worker that dies without a result
+(``kill -9``, the OOM killer) has its call run once more in a new worker, and a second death
+raises :class:`WorkerDied` naming the call and the signal (for :func:`map_tasks` it is that
+call's result). On Linux every worker asks the kernel for SIGKILL when its parent dies
+(``PR_SET_PDEATHSIG``), so a killed parent leaves no orphans behind; a worker whose parent is
+gone exits quietly instead of printing a BrokenPipeError. Ctrl-C is the parent's: it stops
+its workers with SIGTERM, which a worker turns into an interrupt, so that its atomic write in
+progress removes its temporary file.
 """
 
 from __future__ import annotations
 
+import collections
 import ctypes
 import functools
 import gc
@@ -30,6 +35,9 @@ from coupled_ik.errors import CoupledIKError
 
 RETRIES = 1
 """Times a chunk whose worker died is run again before :class:`WorkerDied` is raised."""
+
+STOP_TIMEOUT_S = 5.0
+"""Seconds a busy worker has to end after SIGTERM (Ctrl-C, an error) before SIGKILL."""
 
 _PR_SET_PDEATHSIG = 1
 
@@ -91,7 +99,7 @@ def map_chunks(
         return [fn(a, b, progress or _ignore) for a, b in chunks]
     calls = [functools.partial(fn, a, b) for a, b in chunks]
     labels = [f"frames {a}:{b}" for a, b in chunks]
-    return _Workers(calls, labels, len(calls)).run(progress, poll_s, retries)
+    return _Pool(calls, labels, len(calls)).run(progress, poll_s, retries)
 
 
 def map_tasks(
@@ -102,20 +110,24 @@ def map_tasks(
     done: Callable[[int, Any], object] | None = None,
     poll_s: float = 0.2,
     retries: int = RETRIES,
+    labels: Sequence[str] | None = None,
 ) -> list:
-    """``[fn(item, report) for item in items]`` in at most ``jobs`` forked workers at a time.
+    """``[fn(item, report) for item in items]`` on a pool of at most ``jobs`` forked workers.
 
-    Unlike :func:`map_chunks`, a worker that died more than ``retries`` times does not stop
+    The workers live for the whole map and take the items one after the other (each is sent
+    its index; the items and ``fn`` are inherited by the fork, never pickled). Unlike
+    :func:`map_chunks`, a task whose worker died more than ``retries`` times does not stop
     the others: its result is the :class:`WorkerDied` exception (the caller reports it).
 
     Args:
         fn: one task; ``report(k)`` says that k more frames are done.
-        items: the tasks' arguments (inherited by the fork, never pickled).
-        jobs: worker processes at a time (1, or no fork here: all in this process).
+        items: the tasks' arguments.
+        jobs: worker processes (1, or no fork here: all in this process).
         progress: called in this process with the frames done since the last call.
         done: called in this process as ``done(index, result)`` when a task ends.
         poll_s: how often the progress is read (seconds).
         retries: runs of a task after its worker died.
+        labels: what a worker-death message calls each item (default: ``str(item)``).
 
     Returns:
         The results, in the order of ``items``.
@@ -128,37 +140,77 @@ def map_tasks(
                 done(i, out[-1])
         return out
     calls = [functools.partial(fn, item) for item in items]
-    workers = _Workers(calls, [str(item) for item in items], jobs, done, dead_is_result=True)
-    return workers.run(progress, poll_s, retries)
+    labels = [str(item) for item in items] if labels is None else list(labels)
+    pool = _Pool(calls, labels, jobs, done, dead_is_result=True)
+    return pool.run(progress, poll_s, retries)
 
 
-class _Workers:
-    """Worker processes for a list of calls ``call(report)``, at most ``limit`` at a time."""
+class _Worker:
+    """One long-lived worker process: its pipe and the call it runs (None: idle)."""
+
+    def __init__(self, ctx, calls, counts):
+        self.conn, child = ctx.Pipe(duplex=True)
+        args = (calls, counts, child, self.conn, os.getpid())
+        self.proc = ctx.Process(target=_serve, args=args, daemon=True)
+        self.proc.start()
+        child.close()
+        self.task: int | None = None
+
+    def send(self, i: int | None) -> None:
+        self.task = i
+        self.conn.send(i)
+
+    def result(self):
+        """The worker's message (``(kind, index, value)``), or None: none complete yet, or
+        the worker is gone."""
+        if not self.conn.poll():
+            return None
+        try:
+            return self.conn.recv()
+        except (EOFError, OSError):
+            return None
+
+    def end(self, timeout: float) -> None:
+        """Stop the worker: SIGTERM (its write in progress removes its temporary file), then
+        SIGKILL after ``timeout`` seconds."""
+        if self.proc.is_alive():
+            self.proc.terminate()
+            self.proc.join(timeout)
+            if self.proc.is_alive():
+                self.proc.kill()
+        self.proc.join(5)
+        self.conn.close()
+
+
+class _Pool:
+    """At most ``limit`` long-lived workers running calls ``call(report)`` by index; a call
+    whose worker died is queued again (first) for a new worker."""
 
     def __init__(self, calls, labels, limit: int, done=None, dead_is_result: bool = False):
         self.ctx = mp.get_context("fork")
-        self.calls, self.labels, self.limit = calls, labels, max(1, limit)
+        self.calls, self.labels = calls, labels
+        self.limit = max(1, min(limit, len(calls)))
         self.done, self.dead_is_result = done, dead_is_result
-        self.counts = self.ctx.Array("q", len(calls))  # frames done per call (reset on a rerun)
-        self.procs: dict[int, tuple[Any, Any]] = {}  # call index -> (process, receiving end)
+        # frames done per call (reset on a rerun); one writer at a time, so no lock (a worker
+        # killed while holding one would stop the others)
+        self.counts = self.ctx.Array("q", len(calls), lock=False)
+        self.workers: list[_Worker] = []
+        self.queue = collections.deque(range(len(calls)))
         self.results: dict[int, Any] = {}
         self.deaths = [0] * len(calls)
         self.best = [0] * len(calls)  # most frames seen done per call
-        self.next = 0
-
-    def start(self, i: int) -> None:
-        recv, send = self.ctx.Pipe(duplex=False)
-        args = (self.calls[i], i, self.counts, send, os.getpid())
-        proc = self.ctx.Process(target=_child, args=args, daemon=True)
-        self.counts[i] = 0
-        proc.start()
-        send.close()
-        self.procs[i] = (proc, recv)
 
     def _fill(self) -> None:
-        while len(self.procs) < self.limit and self.next < len(self.calls):
-            self.start(self.next)
-            self.next += 1
+        for worker in self.workers:
+            if worker.task is None and self.queue:
+                self._send(worker, self.queue.popleft())
+        while self.queue and len(self.workers) < self.limit:
+            self.workers.append(_Worker(self.ctx, self.calls, self.counts))
+            self._send(self.workers[-1], self.queue.popleft())
+
+    def _send(self, worker: _Worker, i: int) -> None:
+        self.counts[i] = 0
+        worker.send(i)
 
     def run(self, progress, poll_s: float, retries: int) -> list:
         # Frozen, the parent's objects are left alone by the children's garbage collector,
@@ -166,43 +218,39 @@ class _Workers:
         gc.freeze()
         try:
             self._fill()
-            while self.procs:
-                waitables = {}
-                for i, (proc, recv) in self.procs.items():
-                    waitables[recv] = i
-                    waitables[proc.sentinel] = i
-                ready = wait(list(waitables), timeout=poll_s)
-                for i in sorted({waitables[r] for r in ready}):
-                    if i in self.procs:
-                        self._collect(i, retries)
+            while len(self.results) < len(self.calls):
+                by_handle = {}
+                for w in self.workers:
+                    by_handle[w.conn] = by_handle[w.proc.sentinel] = w
+                ready = wait(list(by_handle), timeout=poll_s)
+                for worker in {id(by_handle[r]): by_handle[r] for r in ready}.values():
+                    self._collect(worker, retries)
                 self._report(progress)
                 self._fill()
+            self._report(progress)
             return [self.results[i] for i in range(len(self.calls))]
         finally:
             self.stop()
             gc.unfreeze()
 
-    def _collect(self, i: int, retries: int) -> None:
-        proc, recv = self.procs[i]
-        message = None
-        if recv.poll():
-            try:
-                message = recv.recv()
-            except (EOFError, OSError):
-                message = None
-        if message is None and proc.is_alive():
-            return  # the result is not complete yet
-        proc.join()
-        recv.close()
-        del self.procs[i]
+    def _collect(self, worker: _Worker, retries: int) -> None:
+        message = worker.result()
         if message is not None:
-            kind, value = message
+            kind, i, value = message
+            worker.task = None
             if kind == "error":
                 raise value
             self._finish(i, value)
             return
+        if worker.proc.is_alive():
+            return  # the result is not complete yet
+        worker.end(0)
+        self.workers.remove(worker)
+        if worker.task is not None:
+            self._died(worker.task, describe_exit(worker.proc.exitcode), retries)
+
+    def _died(self, i: int, how: str, retries: int) -> None:
         self.deaths[i] += 1
-        how = describe_exit(proc.exitcode)
         if self.deaths[i] > retries:
             exc = WorkerDied(
                 f"the worker of {self.labels[i]} died ({how}) {self.deaths[i]} times; not "
@@ -216,7 +264,7 @@ class _Workers:
             f"coupled-ik: the worker of {self.labels[i]} died ({how}); running it again",
             file=sys.stderr,
         )
-        self.start(i)
+        self.queue.appendleft(i)
 
     def _finish(self, i: int, value) -> None:
         self.results[i] = value
@@ -236,36 +284,51 @@ class _Workers:
             progress(gained)
 
     def stop(self) -> None:
-        """End every worker still running (after an error, or Ctrl-C in this process)."""
-        for proc, recv in self.procs.values():
-            if proc.is_alive():
-                proc.kill()
-            proc.join(5)
-            recv.close()
-        self.procs.clear()
+        """End every worker (idle ones at once; after an error, or Ctrl-C in this process,
+        busy ones too)."""
+        for worker in self.workers:
+            worker.end(STOP_TIMEOUT_S)
+        self.workers.clear()
 
 
 def _ignore(_: int) -> None:
     pass
 
 
-def _child(call, i, counts, send, parent_pid) -> None:
-    """A worker: run one call and send ``("ok", result)`` or ``("error", exception)``."""
+def _serve(calls, counts, conn, parent_end, parent_pid) -> None:
+    """A worker: run the calls whose index it is sent, sending back ``("ok", i, result)`` or
+    ``("error", i, exception)``, until it is sent None or its parent is gone."""
+    parent_end.close()
     die_with_parent(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    signal.signal(signal.SIGTERM, _interrupt)  # the parent's stop: writes clean up
+    current = [0]
 
     def report(k: int) -> None:
-        with counts.get_lock():
-            counts[i] += k
+        counts[current[0]] += k
 
     try:
-        message = ("ok", call(report))
-    except Exception as exc:  # sent to the parent, raised there
-        message = ("error", exc)
+        while (i := conn.recv()) is not None:
+            current[0] = i
+            try:
+                message = ("ok", i, calls[i](report))
+            except Exception as exc:  # sent to the parent, raised there
+                message = ("error", i, exc)
+            _send(conn, message)
+    except (KeyboardInterrupt, EOFError, OSError):  # stopped, or the parent is gone
+        os._exit(1)
+    conn.close()
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _send(conn, message) -> None:
     try:
-        send.send(message)
+        conn.send(message)
     except OSError:  # BrokenPipeError: the parent is gone, nobody to tell
         os._exit(1)
     except Exception as exc:  # an unpicklable result or exception
-        send.send(("error", CoupledIKError(f"worker {i}: {message[1]!r} ({exc})")))
-    send.close()
+        kind, i, value = message
+        conn.send(("error", i, CoupledIKError(f"worker of call {i}: {value!r} ({exc})")))

@@ -29,9 +29,10 @@ from coupled_ik.io.table_write import check_output
 from coupled_ik.pipeline import blocks
 from coupled_ik.pipeline.batch import CHUNK_LEAD_IN, MIN_FRAMES_PER_JOB
 
-CHUNK_FRAMES = 100_000
-"""Most frames of one chunk of a long recording in a batch (1000 s at 100 Hz): an hour's
-recording is four tasks, so it does not run alone at the end of a batch."""
+CHUNK_FRAMES = blocks.BLOCK_FRAMES
+"""Frames of one chunk of a long recording in a batch (500 s at 100 Hz): one block of the
+block-wise solve (:mod:`coupled_ik.pipeline.blocks`), whatever the recording's length, so that
+a worker holds the same at every length (benchmarks/results/batch_memory_*.md)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,17 +50,21 @@ class Chunk:
 
 
 def chunks_of(input: Path, output: Path, frames: int, at_least: int = 1) -> list[Chunk]:
-    """The chunks of a recording of about ``frames`` frames: at most :data:`CHUNK_FRAMES`
-    each, and at least ``at_least`` where each keeps :data:`MIN_FRAMES_PER_JOB` frames; one
-    chunk (the recording whole) is an empty list."""
-    n = max(math.ceil(frames / CHUNK_FRAMES), min(at_least, frames // MIN_FRAMES_PER_JOB))
-    if n <= 1:
+    """The chunks of a recording of about ``frames`` frames: :data:`CHUNK_FRAMES` each from
+    its start, the last one the rest (a rest under :data:`MIN_FRAMES_PER_JOB` joins the chunk
+    before it), smaller where that makes at least ``at_least`` chunks of at least
+    :data:`MIN_FRAMES_PER_JOB` frames; one chunk (the recording whole) is an empty list."""
+    wanted = min(at_least, frames // MIN_FRAMES_PER_JOB)
+    size = CHUNK_FRAMES if wanted <= 1 else min(CHUNK_FRAMES, math.ceil(frames / wanted))
+    starts = list(range(0, frames, size))
+    if len(starts) > 1 and frames - starts[-1] < MIN_FRAMES_PER_JOB:
+        starts.pop()
+    if len(starts) <= 1:
         return []
-    bounds = np.linspace(0, frames, n + 1).round().astype(int).tolist()
-    stops = [*bounds[1:-1], None]  # the last chunk to the file's end (frames is an estimate)
+    stops = [*starts[1:], None]  # the last chunk to the file's end (frames is an estimate)
     return [
         Chunk(input, part_path(output, k), a, b, (frames if b is None else b) - a)
-        for k, (a, b) in enumerate(zip(bounds[:-1], stops))
+        for k, (a, b) in enumerate(zip(starts, stops))
     ]
 
 
@@ -69,11 +74,13 @@ def part_path(output: Path, k: int) -> Path:
 
 
 def _rows(path: Path, start: int, stop: int | None) -> Iterator[Recording]:
-    """Blocks of the rows ``start:stop`` of a recording (every block before them is read
-    and checked too, so a bad time anywhere up to ``stop`` is found)."""
-    pos = 0
+    """Blocks of the rows ``start:stop`` of a recording. The rows before them are read and
+    checked too, from the file's start (CSV) or from the row group holding row ``start - 1``
+    (Parquet): each pair of consecutive times is then checked by some chunk, so a bad time
+    anywhere fails the recording."""
+    group, pos = _row_group_of(path, start - 1)
     try:
-        for rec in blocks.iter_blocks(path):
+        for rec in blocks.iter_blocks(path, first_row_group=group):
             n = len(rec)
             lo, hi = max(start, pos), pos + n if stop is None else min(stop, pos + n)
             if lo < hi:
@@ -86,6 +93,24 @@ def _rows(path: Path, start: int, stop: int | None) -> Iterator[Recording]:
         end = len(rec) if stop is None else min(stop, len(rec))
         if max(start, pos) < end:
             yield blocks._slice(rec, max(start, pos), end)
+
+
+def _row_group_of(path: Path, row: int) -> tuple[int, int]:
+    """(index, first row) of the Parquet row group holding ``row``; (0, 0) for a CSV, a row
+    before the first, or a file whose metadata cannot be read (the reader reports it)."""
+    if row <= 0 or path.suffix.lower() != ".parquet":
+        return 0, 0
+    try:
+        meta = pq.ParquetFile(path).metadata
+    except Exception:  # read from the start, where the streaming reader judges it
+        return 0, 0
+    first = 0
+    for i in range(meta.num_row_groups):
+        n = meta.row_group(i).num_rows
+        if row < first + n:
+            return i, first
+        first += n
+    return 0, 0
 
 
 def solve_chunk(

@@ -389,3 +389,20 @@ def test_the_kernel_made_ready_is_the_one_a_solve_calls(hand, scenarios):
     glove = GloveModel.default("right")
     glove.fingertip_frames_batch(np.zeros((5000, len(glove.joint_names))))
     assert [len(k.signatures) for k in kernels] == [1, 1, 1]
+
+
+def test_the_pipelines_targets_are_read_without_a_copy(hand, scenarios):
+    """Targets of every digit as slices of one (N, 5, 4, 4) block (the pipeline's) are solved
+    from that block as it is, with the numbers of separate arrays."""
+    targets, valid, _ = _arrays(scenarios[0])
+    block = np.stack([targets[d] for d in DIGITS], axis=1)
+    views = {d: block[:, k] for k, d in enumerate(DIGITS)}
+    solver = BatchedSolver(hand)
+    assert solver._checked_arrays(views, valid)[0] is block
+    assert solver._checked_arrays(targets, valid)[0] is not block  # separate arrays: a copy
+    a, b = solver.solve_trajectory(views, valid), solver.solve_trajectory(targets, valid)
+    assert np.array_equal(a.q, b.q, equal_nan=True)
+    pipe = Pipeline(hand, GloveModel.default("right"), CoupledSolver(hand))
+    angles = np.zeros((4, len(pipe.glove.joint_names)))
+    got, _ = pipe._chunk_targets(angles, pipe.glove.joint_names, np.ones(4, bool), DIGITS, 0, 4)
+    assert solver._checked_arrays(got, np.ones(4, bool))[0] is got[DIGITS[0]].base

@@ -345,15 +345,19 @@ class BatchedSolver(NumpyLockstep, EstimatorSolver):
         valid = np.ones(n, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
         if valid.shape != (n,):
             raise CoupledIKError(f"solve_trajectory: valid must have shape ({n},)")
-        wanted = np.empty((n, 5, 4, 4))
-        for k, d in enumerate(DIGITS):  # identity for the digits not targeted
-            if d not in digits:
-                wanted[:, k] = np.eye(4)
-        for d in digits:
-            T = np.asarray(targets[d], dtype=float)
-            if T.shape != (n, 4, 4):
-                raise CoupledIKError(f"targets[{d!r}]: expected shape ({n}, 4, 4), got {T.shape}")
-            wanted[:, DIGITS.index(d)] = T
+        wanted = _one_block(targets, n)
+        if wanted is None:
+            wanted = np.empty((n, 5, 4, 4))
+            for k, d in enumerate(DIGITS):  # identity for the digits not targeted
+                if d not in digits:
+                    wanted[:, k] = np.eye(4)
+            for d in digits:
+                T = np.asarray(targets[d], dtype=float)
+                if T.shape != (n, 4, 4):
+                    raise CoupledIKError(
+                        f"targets[{d!r}]: expected shape ({n}, 4, 4), got {T.shape}"
+                    )
+                wanted[:, DIGITS.index(d)] = T
         finite = np.isfinite(wanted).all(axis=(1, 2, 3))
         if (valid & ~finite).any():
             i = int(np.flatnonzero(valid & ~finite)[0])
@@ -401,6 +405,26 @@ class BatchedSolver(NumpyLockstep, EstimatorSolver):
             worst[frames] = np.maximum(worst[frames], pos)
         out.converged = done & valid & (worst <= self.reach_tolerance)
         return out
+
+
+def _one_block(targets: Mapping[str, Any], n: int) -> np.ndarray | None:
+    """The (N, 5, 4, 4) float array whose digit slices (in :data:`DIGITS` order) the targets
+    of every digit are (as the pipeline gives a recording's targets), or None; the solver
+    reads such a block as it is, without a copy."""
+    if sorted(targets) != sorted(DIGITS):
+        return None
+    block = getattr(targets[DIGITS[0]], "base", None)
+    if not isinstance(block, np.ndarray) or block.shape != (n, 5, 4, 4):
+        return None
+    if block.dtype != np.float64 or not block.flags.c_contiguous:
+        return None
+    for k, d in enumerate(DIGITS):
+        T, want = targets[d], block[:, k]
+        if not isinstance(T, np.ndarray) or T.base is not block or T.strides != want.strides:
+            return None
+        if T.shape != want.shape or T.ctypes.data != want.ctypes.data:
+            return None
+    return block
 
 
 def _finger_value(coupling: Coupling, what: str, finger: str) -> float:

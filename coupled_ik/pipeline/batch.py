@@ -27,6 +27,7 @@ from coupled_ik.io.recordings import Recording
 from coupled_ik.io.schema import solved_columns, true_column
 from coupled_ik.models.glove import default_alignment
 from coupled_ik.models.hand import HandModel
+from coupled_ik.naming import DIGITS
 from coupled_ik.pipeline import parallel
 from coupled_ik.pipeline.stream import FrameStream
 from coupled_ik.pipeline.summary import SolvedOutput, summarize
@@ -382,7 +383,14 @@ class Pipeline:
         valid = ok[start:stop]
         Q[~valid] = 0.0  # not solved; keeps NaN out of the FK
         T_glove = glove.fingertip_frames_batch(Q)
-        return {d: self.T_palm_glove @ T_glove[d] for d in digits}, valid
+        if sorted(digits) != sorted(DIGITS):
+            return {d: self.T_palm_glove @ T_glove[d] for d in digits}, valid
+        # every digit: views of one (N, 5, 4, 4) block, which the batched backend takes as it
+        # is (no copy of 64 MB per 100 000 frames: fresh memory costs page faults)
+        block = np.empty((stop - start, len(DIGITS), 4, 4))
+        for k, d in enumerate(DIGITS):
+            np.matmul(self.T_palm_glove, T_glove[d], out=block[:, k])
+        return {d: block[:, k] for k, d in enumerate(DIGITS)}, valid
 
     def _solve_chunk(
         self, mat, names, ok, digits, start, stop, progress, rate_hz, lead_in: int = 0, q0=None

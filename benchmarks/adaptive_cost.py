@@ -292,7 +292,8 @@ def report(meta: dict, part: dict, rows: list[dict], a) -> str:
         f"{lr['adaptive/batched']['x_own_defaults']:.2f}x the batched defaults; on PlaCo "
         f"{lr['adaptive/placo']['x_placo_defaults']:.2f}x.",
         "",
-        f"## Short cells: the grid's motions, {meta['cell_seconds']:g} s, warm",
+        f"## Short cells: the grid's motions, {meta['cell_seconds']:g} s (the mix four parts "
+        "of at least 1.5 s, as in the grid), warm",
         "",
         *cell_table(rows),
         "",

@@ -1,6 +1,9 @@
 """The adaptive estimates where they are used: live, a running noise estimate the frame loop
 carries (:class:`RunningNoise`); on the command line, ``solve --noise auto`` and
-``--coupling auto`` (:func:`fit_pipeline`). The estimates are :mod:`coupled_ik.ik.adaptive`'s.
+``--coupling auto`` (:func:`fit_pipeline`, on the solver the pipeline's backend resolves to);
+and in the outputs, what solved them, every value with its unit, learned or given
+(:func:`used`, written by :func:`write_solved`, read back by :func:`read_used`;
+``docs/formats.md``). The estimates are :mod:`coupled_ik.ik.adaptive`'s.
 """
 
 from __future__ import annotations

@@ -266,3 +266,12 @@ def test_learned_values_read_back_and_fixed_with_the_printed_options(recording):
         return a == b
 
     assert close(learned, fixed) and close(fixed, learned)
+
+
+def test_alignment_tracking_records_the_backend_that_ran_it(recording, tmp_path):
+    out = tmp_path / "tracked.parquet"
+    assert _solve(recording, out, "--track-alignment") == 0  # auto: PlaCo, frame by frame
+    record = au.read_used(out)
+    assert record["backend"] == "placo" and record["solver"] == "coupled"
+    assert _solve(recording, out) == 0
+    assert au.read_used(out)["backend"] == "batched"  # auto, without tracking

@@ -183,14 +183,10 @@ def used(
     tracker is set). The record in a Parquet output's metadata (:data:`ESTIMATOR_KEY`), a
     CSV output's sidecar (:data:`ESTIMATOR_SUFFIX`), a batch's manifest and solve's summary
     (``docs/formats.md``)."""
-    if tracking is None:
-        tracking = pipeline.alignment_tracker is not None
-    frame_by_frame = tracking or getattr(pipeline.solver, "uses_readings", False)
-    ran = pipeline.solver if frame_by_frame else pipeline.batch_solver
     out: dict[str, Any] = {
         "format": 1,
         "solver": pipeline.solver.name,
-        "backend": "batched" if ran.name == "batched" else "placo",
+        "backend": pipeline.backend_for(tracking),
     }
     est = getattr(pipeline.solver, "estimator", None)
     if est is not None:

@@ -236,12 +236,20 @@ def test_pipeline_backend(hand, tmp_path):
     assert auto.backend_for() == "placo" and np.isfinite(tracked[hand.joint_names[0]]).all()
 
 
-def test_auto_backend_is_batched_only_where_it_is_exact(hand):
+def test_auto_backend_is_batched_only_where_it_is_exact(hand, monkeypatch):
     """``auto`` batches the coupled solver with what BatchedSolver solves, on a hand from a
-    profile; anything else is solved by the solver as given (never approximated)."""
+    profile, with the compiled kernel; anything else is solved by the solver as given (never
+    approximated; without numba PlaCo's loop is faster than the numpy lockstep)."""
     from coupled_ik.ik import DLSSolver
+    from coupled_ik.ik import batched as batched_module
 
-    assert isinstance(batch_backend(CoupledSolver(hand)), BatchedSolver)  # the default: auto
+    pytest.importorskip("numba", reason="numba: pip install -e '.[test]' (the fast extra)")
+    placo = CoupledSolver(hand)
+    assert isinstance(batch_backend(placo), BatchedSolver)  # the default: auto
+    with monkeypatch.context() as m:
+        m.setattr(batched_module, "_compiled_kernel", lambda: False)
+        assert batch_backend(placo) is placo
+        assert batch_backend(placo, "batched").kernel == "numpy"  # asked for: the numpy path
     dls = DLSSolver(hand)
     assert batch_backend(dls, "auto") is dls
     foreign = CoupledSolver(HandModel(hand.urdf))  # no profile: no closed-form seed

@@ -90,8 +90,9 @@ def _run_arguments(p: argparse.ArgumentParser) -> None:
         choices=BACKENDS,
         default="auto",
         help="what solves the recording: auto (default: batched where it solves the problem "
-        "exactly, the coupled solver with settings it supports, a hand from a profile, no "
-        "alignment tracking; else placo), placo (the reference) or batched (the same "
+        "exactly with its compiled kernel, the coupled solver with settings it supports, a hand "
+        "from a profile, no alignment tracking, the fast extra; else placo), placo (the "
+        "reference) or batched (the same "
         "problem and iteration as array code, the same answers: a numba kernel where the "
         "fast extra is installed, compiled once and cached, else numpy; see "
         "benchmarks/results/batched.md); the line of each recording names the one that ran",

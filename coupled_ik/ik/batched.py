@@ -144,7 +144,7 @@ class BatchedSolver(NumpyLockstep, EstimatorSolver):
             raise CoupledIKError(
                 f"BatchedSolver: kernel must be auto, numba or numpy, got {kernel!r}"
             )
-        numba = importlib.util.find_spec("numba") is not None
+        numba = _compiled_kernel()
         if kernel == "numba" and not numba:
             raise CoupledIKError(
                 "BatchedSolver: kernel='numba' needs numba (pip install 'coupled-ik[fast]')"
@@ -440,6 +440,11 @@ BACKENDS = ("auto", "placo", "batched")
 (the solver as given) or ``batched`` (this module's :class:`BatchedSolver` on its estimator)."""
 
 
+def _compiled_kernel() -> bool:
+    """Whether numba is installed (the batched backend then runs its compiled kernel)."""
+    return importlib.util.find_spec("numba") is not None
+
+
 def batch_problem(solver: Any) -> str | None:
     """Why the batched backend cannot solve ``solver``'s problem exactly, or None: a solver
     other than :class:`~coupled_ik.ik.coupled.CoupledSolver`, an estimator feature
@@ -465,8 +470,9 @@ def batch_backend(solver: Any, backend: str = "auto") -> Any:
     with ``solver``'s estimator, iteration cap, tolerance and reach tolerance; ``solver``
     must be a :class:`~coupled_ik.ik.coupled.CoupledSolver` (the other solvers have no
     estimator to batch). ``"auto"``: batched where :func:`batch_problem` finds nothing in the
-    way (the same answers, ``benchmarks/results/batched.md``), else ``solver`` itself: never
-    an approximation.
+    way (the same answers, ``benchmarks/results/batched.md``) and the compiled kernel can run
+    (numba, the ``fast`` extra; the numpy lockstep is slower than PlaCo's loop), else
+    ``solver`` itself: never an approximation.
 
     Raises:
         CoupledIKError: an unknown backend; with ``"batched"``, a solver it cannot batch or
@@ -477,9 +483,9 @@ def batch_backend(solver: Any, backend: str = "auto") -> Any:
     if backend == "placo":
         return solver
     problem = batch_problem(solver)
+    if backend == "auto" and (problem is not None or not _compiled_kernel()):
+        return solver
     if problem is not None:
-        if backend == "auto":
-            return solver
         raise CoupledIKError(problem)
     return BatchedSolver(
         solver.hand,

@@ -295,9 +295,13 @@ class BatchedSolver(NumpyLockstep, EstimatorSolver):
 
         batched_warm.ensure_ready()  # compiled or loaded once, under the cache's file lock
         n, nj = len(valid), len(self.hand.joint_names)
+        if n == 0:
+            return np.zeros((0, nj)), np.zeros(0, dtype=np.int32), np.zeros(0, dtype=bool)
         first, begin, end = (np.array([ch[k] for ch in chunks], dtype=np.int64) for k in range(3))
         warm = (first == 0) & (q_start is not None)
-        p_all, R_all = self._lanes(wanted, on)
+        # the targets as views of ``wanted`` (identity for the digits not targeted: _lanes'
+        # numbers without its copies)
+        p_all, R_all = wanted[..., :3, 3], wanted[..., :3, :3]
         # the cold seeds: the closed form at each cold chunk's first valid frame
         cum = np.concatenate([[0], np.cumsum(valid)])
         has = cum[end] > cum[first]

@@ -81,15 +81,17 @@ def _cache_lock(module: Path):
 
 def _first_calls(kernel) -> None:
     """Each entry point of the kernel called once on empty problems, with the dtypes, ranks
-    and layouts (C-contiguous) that :class:`~coupled_ik.ik.batched.BatchedSolver` and the
-    glove chain pass (``tests/test_batched.py`` checks a solve adds no signature)."""
+    and layouts (C-contiguous but for the targets' views) that
+    :class:`~coupled_ik.ik.batched.BatchedSolver` and the glove chain pass
+    (``tests/test_batched.py`` checks a solve adds no signature)."""
     f = np.zeros
     i = np.zeros(0, dtype=np.int64)
     index = f((5, 4), dtype=np.int64)
+    wanted = f((1, 5, 4, 4))  # the targets are views of it (strided: numba's layout "A")
     kernel.run_chunks(
         f((5, 5, 4, 4)), f((5, 4, 3)), f((5, 4)), f((5, 4)), f((5, 3)), f((5, 4)), f(5), f(5),
         index, 0, 1.0, -1.0, 1.0, 1e-6, 1, -1, 0, 0.0,
-        f((0, 5, 3)), f((0, 5, 3, 3)), f(5, dtype=bool), f(0, dtype=bool), i, i, i,
+        wanted[..., :3, 3], wanted[..., :3, :3], f(5, dtype=bool), f(1, dtype=bool), i, i, i,
         f(20), f(0, dtype=bool), f((0, 5, 4)), f((0, 4)), f(3), f((0, 20)),
         f(0, dtype=np.int32), f(0, dtype=bool),
     )  # fmt: skip

@@ -63,11 +63,37 @@ SIZES = {
 QUICK_MOTIONS = ("grasp", "free")
 
 
-def factory(hand, backend: str):
-    """``factory(estimator) -> solver`` of a backend."""
-    if backend == "placo":
-        return lambda e: CoupledSolver(hand, estimator=e)
-    return lambda e: BatchedSolver(hand, estimator=e)
+class Split:
+    """Where a run's time goes (s): building solvers and their solves; the rest of a run is
+    learning (the residuals, the estimates)."""
+
+    def __init__(self) -> None:
+        self.build = self.solve = 0.0
+
+
+def factory(hand, backend: str, split: Split | None = None):
+    """``factory(estimator) -> solver`` of a backend; ``split`` adds up its build and solve
+    times."""
+    kind = CoupledSolver if backend == "placo" else BatchedSolver
+    if split is None:
+        return lambda e: kind(hand, estimator=e)
+
+    def make(e):
+        t0 = time.perf_counter()
+        solver = kind(hand, estimator=e)
+        split.build += time.perf_counter() - t0
+        solve = solver.solve_trajectory
+
+        def timed(*args, **kwargs):
+            t1 = time.perf_counter()
+            out = solve(*args, **kwargs)
+            split.solve += time.perf_counter() - t1
+            return out
+
+        solver.solve_trajectory = timed
+        return solver
+
+    return make
 
 
 def targets(rig: Rig, kind: str, rate: float, seconds: float, noise, seed: int):
@@ -85,15 +111,16 @@ def targets(rig: Rig, kind: str, rate: float, seconds: float, noise, seed: int):
 
 def run(hand, backend: str, learn, T, valid, q0, rate: float):
     """One variant: ``learn`` is ``"defaults"``, None (every frame) or a frame budget. The
-    solution (N, joints), the solves and the estimator solved with."""
-    make = factory(hand, backend)
+    solution (N, joints), the solves, the estimator solved with and the :class:`Split`."""
+    split = Split()
+    make = factory(hand, backend, split)
     if learn == "defaults":
         q = make(Estimator()).solve_trajectory(T, valid, q0=q0, rate_hz=rate).q
-        return q, 1, Estimator()
+        return q, 1, Estimator(), split
     res = ad.adapt(
         make, hand, T, valid=valid, q0=q0, rate_hz=rate, at_least=Estimator(), learn_frames=learn
     )
-    return res.trajectory.q, res.passes, res.estimator
+    return res.trajectory.q, res.passes, res.estimator, split
 
 
 def measure(hand, variants: dict, T, valid, q_true, rate: float, repeat: int) -> dict:
@@ -106,11 +133,12 @@ def measure(hand, variants: dict, T, valid, q_true, rate: float, repeat: int) ->
         for name, learn in variants.items():
             for backend in BACKENDS:
                 t0 = time.perf_counter()
-                q, passes, est = run(hand, backend, learn, T, valid, q0, rate)
+                q, passes, est, split = run(hand, backend, learn, T, valid, q0, rate)
                 dt = time.perf_counter() - t0
                 key = f"{name}/{backend}"
                 if key not in out or dt < out[key]["seconds"]:
                     out[key] = {"seconds": dt, "passes": passes, "_q": q, "_est": est}
+                    out[key].update(build_s=split.build, solve_s=split.solve)
     frames = int(valid.sum())
     for name in variants:
         placo, batched = out[f"{name}/placo"], out[f"{name}/batched"]
@@ -194,6 +222,11 @@ def load_kernel(hand) -> None:
     BatchedSolver(hand).solve_trajectory(T, rate_hz=100.0)
 
 
+def _split(r: dict) -> str:
+    rest = r["seconds"] - r["build_s"] - r["solve_s"]
+    return f"{1e3 * r['build_s']:.1f} / {1e3 * r['solve_s']:.1f} / {1e3 * rest:.1f}"
+
+
 def _verdict(x: float) -> str:
     return "met" if x <= TARGET_X else "NOT met"
 
@@ -221,9 +254,9 @@ def cell_table(rows: list[dict]) -> list[str]:
     lines = [
         "| motion | Hz | frames | ms/frame defaults PlaCo / batched | ms/frame adaptive PlaCo "
         "/ batched | solves | adaptive x PlaCo defaults: PlaCo / batched | adaptive batched x "
-        "batched defaults | all-joint RMSE defaults / adaptive deg | batched adaptive <= "
-        f"{TARGET_X}x PlaCo defaults |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "batched defaults | batched adaptive ms: builds / solves / learning | all-joint RMSE "
+        f"defaults / adaptive deg | batched adaptive <= {TARGET_X}x PlaCo defaults |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         dp, db = row["defaults/placo"], row["defaults/batched"]
@@ -233,7 +266,7 @@ def cell_table(rows: list[dict]) -> list[str]:
             f"{dp['ms_per_frame']:.3f} / {db['ms_per_frame']:.3f} | "
             f"{ap['ms_per_frame']:.3f} / {ab['ms_per_frame']:.3f} | {ab['passes']} | "
             f"{ap['x_placo_defaults']:.2f} / {ab['x_placo_defaults']:.2f} | "
-            f"{ab['x_own_defaults']:.2f} | {dp['all']:.2f} / {ab['all']:.2f} | "
+            f"{ab['x_own_defaults']:.2f} | {_split(ab)} | {dp['all']:.2f} / {ab['all']:.2f} | "
             f"{_verdict(ab['x_placo_defaults'])} |"
         )
     return lines

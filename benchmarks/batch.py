@@ -19,8 +19,12 @@ Measured, each in a fresh process (the real command, ``python -m coupled_ik.cli`
   overhead is a ratio under the same load; with the peak RSS of the largest worker, and the
   parts of the overhead measured apart (the cluster's start, a fresh worker's import and
   pipeline build, a task's round trip).
-- *resume*: the batch interrupted (SIGINT) once half of the manifests exist, then rerun: the
-  rerun's time against the uninterrupted run's.
+- *resume*: the batch (``--jobs 2``) interrupted (SIGINT) once the outputs done (their
+  manifests written) hold half of the frames, then rerun: the rerun's time against the
+  uninterrupted run's share of the frames left (target: that share only).
+
+The recordings are solved by the solve's default backend (``--backend auto``); the report
+names the one that ran, from the outputs' manifests.
 
 The machine is shared with other work: the load average before and after is recorded, and
 the numbers move with it.
@@ -45,6 +49,8 @@ import pyarrow.parquet as pq
 from benchmarks import meta
 
 RESULTS = Path(__file__).resolve().parent / "results"
+QUICK = {"memory_sizes": [10_000], "recordings": 4, "minutes": (0.1, 0.3)}
+"""The sizes of ``--quick`` (a smoke run)."""
 PY = sys.executable
 RSS_CHILD = """
 import json, resource, sys
@@ -139,11 +145,20 @@ def _run_row(label: str, work: Path, lab: Path, frames: int, extra: list[str]) -
     m = run_measured(["batch", str(lab), "-o", str(out), "--no-progress", *extra])
     return {
         "backend": label,
+        "solver_backend": solver_backend(out),
         "wall_s": m["wall_s"],
         "frames_per_s": frames / m["wall_s"],
         "worker_peak_rss_mb": max(m["maxrss_kb"], m["children_maxrss_kb"]) / 1024,
         "load_average": load,
     }
+
+
+def solver_backend(out: Path) -> str:
+    """What solved the outputs in ``out`` (placo or batched), as their manifests record it."""
+    for path in out.rglob("*.manifest.json"):
+        settings = json.loads(path.read_text())["settings"]
+        return settings.get("estimator", {}).get("backend") or settings.get("backend", "?")
+    return "?"
 
 
 def throughput(work: Path, lab: Path, frames: int, rounds: int) -> tuple[list[dict], dict]:
@@ -205,20 +220,13 @@ def _warm_worker() -> None:
     many.pipeline_for(many.solve_args())
 
 
-def resume(work: Path, lab: Path, count: int) -> dict:
+def resume(work: Path, lab: Path, count: int, frames: int) -> dict:
+    """The batch (``--jobs 2``) uninterrupted, then interrupted (SIGINT) once the outputs done
+    hold half of the ``frames``, then rerun: the rerun's time against the full run's share of
+    the frames left (target: that share only)."""
     out = work / "resume"
-    cmd = [
-        PY,
-        "-m",
-        "coupled_ik.cli",
-        "batch",
-        str(lab),
-        "-o",
-        str(out),
-        "--jobs",
-        "2",
-        "--no-progress",
-    ]
+    cmd = [PY, "-m", "coupled_ik.cli", "batch", str(lab), "-o", str(out), "-j", "2"]
+    cmd.append("--no-progress")
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, capture_output=True)
     full = time.perf_counter() - t0
@@ -231,22 +239,37 @@ def resume(work: Path, lab: Path, count: int) -> dict:
         # Ctrl-C's default back: a command started in the background inherits SIGINT ignored
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
-    while len(list(out2.rglob("*.manifest.json"))) < count // 2 and proc.poll() is None:
+    while _frames_done(out2) < frames / 2 and proc.poll() is None:
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     proc.wait()
-    done = len(list(out2.rglob("*.manifest.json")))
+    done, done_frames = len(list(out2.rglob("*.manifest.json"))), _frames_done(out2)
     t0 = time.perf_counter()
     r = subprocess.run(cmd, check=True, capture_output=True, text=True)
     rerun = time.perf_counter() - t0
+    left = 1.0 - done_frames / frames
     return {
         "full_s": full,
         "interrupted_with_done": done,
+        "interrupted_with_frames": done_frames,
         "of": count,
+        "frames": frames,
         "rerun_s": rerun,
         "rerun_over_full": rerun / full,
+        "rerun_over_left": rerun / (full * left) if left > 0 else None,
         "rerun_summary": r.stdout.strip(),
     }
+
+
+def _frames_done(out: Path) -> int:
+    """The frames of the outputs in ``out`` whose manifests are written."""
+    total = 0
+    for path in out.rglob("*.manifest.json"):
+        try:
+            total += json.loads(path.read_text())["frames"]
+        except (OSError, ValueError, KeyError):  # being written: counted at the next look
+            pass
+    return total
 
 
 def main(argv=None) -> int:
@@ -264,7 +287,8 @@ def main(argv=None) -> int:
     p.add_argument("--rounds", type=int, default=1, help="interleaved local/Dask rounds")
     args = p.parse_args(argv)
     if args.quick:
-        sizes, whole, count, minutes = [10_000], [10_000], 4, (0.1, 0.3)
+        sizes, count, minutes = QUICK["memory_sizes"], QUICK["recordings"], QUICK["minutes"]
+        whole = sizes
     else:
         sizes, whole = args.memory_sizes, [n for n in args.memory_sizes if n <= 300_000]
         count, minutes = args.recordings, args.minutes
@@ -275,7 +299,7 @@ def main(argv=None) -> int:
         mem = memory(work, sizes, whole) if sizes else []
         lab, frames = make_lab(work, count, tuple(minutes))
         tp, parts = throughput(work, lab, frames, args.rounds)
-        res = resume(work, lab, count)
+        res = resume(work, lab, count, frames)
     data = {
         "argv": sys.argv[1:] if argv is None else list(argv),
         "machine": meta.machine_info(with_kdl=False),
@@ -283,7 +307,13 @@ def main(argv=None) -> int:
         "load_average_after": meta.load_average(),
         "wall_s": time.perf_counter() - t0,
         "memory": mem,
-        "throughput": {"recordings": count, "minutes": list(minutes), "frames": frames, "rows": tp},
+        "throughput": {
+            "recordings": count,
+            "minutes": list(minutes),
+            "frames": frames,
+            "solver_backend": tp[0]["solver_backend"],
+            "rows": tp,
+        },
         "dask_parts": parts,
         "resume": res,
     }
@@ -307,6 +337,9 @@ def report(d: dict) -> str:
         f"## Throughput: {tp['recordings']} recordings of {tp['minutes'][0]}-{tp['minutes'][1]} "
         f"min, {tp['frames']} frames",
         "",
+        f"Solved by the `{tp.get('solver_backend', '?')}` backend (the solve's default "
+        "`--backend auto`, as the outputs' manifests record it).",
+        "",
         meta.table(
             ["backend", "wall [s]", "frames/s", "peak RSS of a worker [MB]", "load (1 min)"],
             [
@@ -326,13 +359,25 @@ def report(d: dict) -> str:
         *_overhead_lines(tp["rows"], parts),
         "## Resume after an interrupt at 50 %",
         "",
-        f"Uninterrupted (--jobs 2): {res['full_s']:.1f} s. Interrupted with "
-        f"{res['interrupted_with_done']} of {res['of']} outputs done; the rerun took "
-        f"{res['rerun_s']:.1f} s ({100 * res['rerun_over_full']:.0f} % of the full run): "
-        f"{res['rerun_summary']}",
-        "",
+        *_resume_lines(res),
     ]
     return "\n".join(lines)
+
+
+def _resume_lines(res: dict) -> list[str]:
+    left = 1.0 - res["interrupted_with_frames"] / res["frames"]
+    ratio = res["rerun_over_left"]
+    verdict = "" if ratio is None else (" (met)" if ratio <= 1.15 else " (NOT met)")
+    return [
+        f"Uninterrupted (--jobs 2): {res['full_s']:.1f} s. Interrupted (SIGINT) once half the "
+        f"frames were done: {res['interrupted_with_done']} of {res['of']} outputs, "
+        f"{res['interrupted_with_frames']} of {res['frames']} frames ({100 * left:.0f} % left). "
+        f"The rerun took {res['rerun_s']:.1f} s, {100 * res['rerun_over_full']:.0f} % of the "
+        f"full run: {'-' if ratio is None else f'{ratio:.2f}'}x the full run's share of the "
+        f"frames left (target: that share only, within 15 %{verdict}). "
+        f"It said: {res['rerun_summary']}",
+        "",
+    ]
 
 
 def _overhead_lines(rows: list[dict], parts: dict) -> list[str]:

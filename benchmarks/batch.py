@@ -168,6 +168,9 @@ def throughput(work: Path, lab: Path, frames: int, rounds: int) -> tuple[list[di
     # lazy: distributed is the dask extra
     import distributed
 
+    # numba compiles the batched kernel on an install's first run: once here, unmeasured
+    first = min(lab.rglob("*.parquet"))
+    run_measured(["batch", str(first), "-o", str(work / "warm"), "--no-progress"])
     rows = [_run_row("local, 1 worker", work, lab, frames, ["--jobs", "1"])]
     print(rows[-1], flush=True)
     parts = dask_parts()

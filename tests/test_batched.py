@@ -414,3 +414,21 @@ def test_the_pipelines_targets_are_read_without_a_copy(hand, scenarios):
     angles = np.zeros((4, len(pipe.glove.joint_names)))
     got, _ = pipe._chunk_targets(angles, pipe.glove.joint_names, np.ones(4, bool), DIGITS, 0, 4)
     assert solver._checked_arrays(got, np.ones(4, bool))[0] is got[DIGITS[0]].base
+
+
+@pytest.mark.parametrize("frames", [50, 5000])  # the numpy blocks, the compiled chain
+def test_glove_targets_written_into_a_block_are_the_products(frames):
+    """fingertip_frames_batch(T_base=, out=) writes T_base @ T_glove_tip into the given views:
+    the numbers of the product of the plain frames, bit for bit."""
+    glove = GloveModel.default("right")
+    rng = np.random.default_rng(0)
+    lo, hi = np.array([glove.joint_limits()[n] for n in glove.joint_names]).T
+    Q = rng.uniform(lo, hi, size=(frames, len(glove.joint_names)))
+    X = default_alignment("right")
+    block = np.empty((frames, 5, 4, 4))
+    views = {d: block[:, k] for k, d in enumerate(DIGITS)}
+    got = glove.fingertip_frames_batch(Q, X, views)
+    plain = glove.fingertip_frames_batch(Q)
+    for k, d in enumerate(DIGITS):
+        assert got[d].base is block
+        assert np.array_equal(block[:, k], X @ plain[d])

@@ -215,11 +215,19 @@ class GloveModel(KinematicModel):
         """Fingertip frames ``{digit: T_glove_tip}`` (4x4, m) for glove readings (rad)."""
         return super().fingertip_frames(readings)
 
-    def fingertip_frames_batch(self, readings: np.ndarray) -> dict[str, np.ndarray]:
+    def fingertip_frames_batch(
+        self,
+        readings: np.ndarray,
+        T_base: np.ndarray | None = None,
+        out: Mapping[str, np.ndarray] | None = None,
+    ) -> dict[str, np.ndarray]:
         """Fingertip frames ``{digit: (N, 4, 4)}`` for readings (N, len(joint_names)), rad.
 
         Vectorized numpy (products of exponentials extracted from the Pinocchio model); the
-        same numbers as :meth:`fingertip_frames`, much faster for recordings.
+        same numbers as :meth:`fingertip_frames`, much faster for recordings. ``T_base``
+        (4, 4): the frames premultiplied by it (``T_palm_glove @ T_glove_tip``: fingertip
+        targets, a block of frames at a time); ``out``: per digit an (N, 4, 4) array to
+        write them into (the pipeline's one block of every digit's targets).
         """
         Q = np.asarray(readings, dtype=float)
         if Q.ndim != 2 or Q.shape[1] != len(self.joint_names):
@@ -227,7 +235,10 @@ class GloveModel(KinematicModel):
                 f"fingertip_frames_batch: expected readings of shape (N, {len(self.joint_names)}),"
                 f" got {Q.shape}"
             )
-        return {d: c.forward(Q[:, self._chain_index[d]]) for d, c in self._chains.items()}
+        return {
+            d: c.forward(Q[:, self._chain_index[d]], T_base, None if out is None else out[d])
+            for d, c in self._chains.items()
+        }
 
     def flexion_references(
         self, readings: Mapping[str, float] | np.ndarray | None

@@ -27,6 +27,20 @@ __all__ = ["PlanarFollower", "SerialChain", "log_SO3_batch", "refine"]
 _BLOCK = 4096
 """Frames per block of :meth:`SerialChain.forward` (its arrays stay in the cache)."""
 
+_KERNEL_BLOCK = 65536
+"""Frames per call of the compiled chain (a block of poses of 4 MB between it and ``out``)."""
+
+
+def _kernel():
+    """The compiled kernel module where numba is installed (made ready once), else None."""
+    from coupled_ik.ik import batched_warm  # lazy: numba, loaded where a batch runs
+
+    if not batched_warm.ensure_ready():  # numba: compiled or loaded once, under a lock
+        return None
+    from coupled_ik.ik import batched_kernel  # lazy: as batched_warm
+
+    return batched_kernel
+
 
 def _rodrigues(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """Rotations (N, 3, 3) about a unit ``axis`` (3,) by ``angle`` (N,) rad."""
@@ -99,24 +113,42 @@ class SerialChain:
         index = [tree.joint_names.index(n) for n in names]
         return cls(names, axes, points, tip0, tree.lower[index], tree.upper[index])
 
-    def forward(self, q: np.ndarray) -> np.ndarray:
+    def forward(
+        self, q: np.ndarray, T_base: np.ndarray | None = None, out: np.ndarray | None = None
+    ) -> np.ndarray:
         """Tip poses (N, 4, 4) for configurations (N, n) in :attr:`joints` order; beyond a
         block of frames compiled where numba is installed (the ``fast`` extra), the same
-        arithmetic (:func:`~coupled_ik.ik.batched_kernel.chain_poses`)."""
-        if q.shape[0] > _BLOCK and self.joints:
-            from coupled_ik.ik import batched_warm  # lazy: numba, loaded where a batch runs
+        arithmetic (:func:`~coupled_ik.ik.batched_kernel.chain_poses`). ``T_base`` (4, 4):
+        the poses premultiplied by it (``T_base @ pose`` per frame, block by block: no
+        array of the poses in between); ``out``: an (N, 4, 4) array (any strides) to write
+        them into."""
+        n = q.shape[0]
+        out = np.empty((n, 4, 4)) if out is None else out
+        kernel = _kernel() if n > _BLOCK and self.joints else None
+        step = _KERNEL_BLOCK if kernel is not None else _BLOCK
+        direct = T_base is None and out.flags.c_contiguous
+        for a in range(0, n, step):
+            b = min(n, a + step)
+            o = out[a:b] if direct else np.empty((b - a, 4, 4))
+            if kernel is not None:
+                self._compiled(kernel, q[a:b], o)
+            else:
+                self._numpy(q[a:b], o)
+            if not direct:
+                if T_base is None:
+                    out[a:b] = o
+                else:
+                    np.matmul(T_base, o, out=out[a:b])
+        return out
 
-            if batched_warm.ensure_ready():  # numba: compiled or loaded once, under a lock
-                from coupled_ik.ik import batched_kernel  # lazy: as batched_warm
+    def _compiled(self, kernel, q: np.ndarray, out: np.ndarray) -> None:
+        K = np.array([_skew(a) for a in self.axes])
+        KK = np.array([k @ k for k in K])  # as the numpy path squares them
+        q = np.ascontiguousarray(q, dtype=float)
+        P, tip0 = np.ascontiguousarray(self.points), np.ascontiguousarray(self.tip0)
+        kernel.chain_poses(K, KK, P, tip0, q, out)
 
-                K = np.array([_skew(a) for a in self.axes])
-                KK = np.array([k @ k for k in K])  # as the numpy path squares them
-                out = np.empty((q.shape[0], 4, 4))
-                q = np.ascontiguousarray(q, dtype=float)
-                P, tip0 = np.ascontiguousarray(self.points), np.ascontiguousarray(self.tip0)
-                batched_kernel.chain_poses(K, KK, P, tip0, q, out)
-                return out
-        out = np.empty((q.shape[0], 4, 4))
+    def _numpy(self, q: np.ndarray, out: np.ndarray) -> None:
         for a in range(0, q.shape[0], _BLOCK):  # blocks that stay in the cache
             T = self._prefix(q[a : a + _BLOCK], len(self.joints))
             o = out[a : a + _BLOCK]
@@ -128,7 +160,6 @@ class SerialChain:
                         + T[:, i, 2] * self.tip0[2, j]
                         + T[:, i, 3] * self.tip0[3, j]
                     )
-        return out
 
     def _prefix(self, q: np.ndarray, k: int) -> np.ndarray:
         """The product of the first ``k`` joint transforms (N, 4, 4), element by element over

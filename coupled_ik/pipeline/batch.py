@@ -382,15 +382,14 @@ class Pipeline:
             Q[:, column[name]] = mat[start:stop, j]
         valid = ok[start:stop]
         Q[~valid] = 0.0  # not solved; keeps NaN out of the FK
-        T_glove = glove.fingertip_frames_batch(Q)
         if sorted(digits) != sorted(DIGITS):
+            T_glove = glove.fingertip_frames_batch(Q)
             return {d: self.T_palm_glove @ T_glove[d] for d in digits}, valid
         # every digit: views of one (N, 5, 4, 4) block, which the batched backend takes as it
-        # is (no copy of 64 MB per 100 000 frames: fresh memory costs page faults)
+        # is (no copies of 64 MB per 100 000 frames: fresh memory costs page faults)
         block = np.empty((stop - start, len(DIGITS), 4, 4))
-        for k, d in enumerate(DIGITS):
-            np.matmul(self.T_palm_glove, T_glove[d], out=block[:, k])
-        return {d: block[:, k] for k, d in enumerate(DIGITS)}, valid
+        views = {d: block[:, k] for k, d in enumerate(DIGITS)}
+        return glove.fingertip_frames_batch(Q, self.T_palm_glove, views), valid
 
     def _solve_chunk(
         self, mat, names, ok, digits, start, stop, progress, rate_hz, lead_in: int = 0, q0=None

@@ -11,9 +11,19 @@ from coupled_ik.errors import CoupledIKError
 from coupled_ik.io.exports.formats import EXPORT_FORMATS
 from coupled_ik.pipeline.batch import check_backend
 
+JOBS_HELP = (
+    "local worker processes (default: one per core), forked once, each taking recording after "
+    "recording; a recording longer than 50 000 frames goes to them as chunks of 50 000, each "
+    "with a lead-in of frames (solved and thrown away) so that it starts warm; 1 solves all "
+    "in this process"
+)
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     solve.add_arguments(p)  # --force, --backend and --jobs among them
+    for action in p._actions:  # -j means workers over the recordings here
+        if action.dest == "jobs":
+            action.help = JOBS_HELP
     g = p.add_argument_group("batch")
     g.add_argument(
         "--scheduler",

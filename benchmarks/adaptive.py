@@ -191,21 +191,20 @@ BASELINES = ("dls", "uncoupled", "defaults", "oracle")
 
 def run_cell(
     rig: Rig,
-    kind,
-    noise,
-    cold: bool,
-    rate: float,
+    cell: tuple,
     duration: float,
     seed: int,
     *,
     baselines: dict | None = None,
     placo_cost: bool = True,
 ):
-    """Every variant on one cell: errors (deg) and solve time per frame (ms).
+    """Every variant on one cell ``(motion, noise, cold, rate)``: errors (deg) and solve time
+    per frame (ms).
 
     ``baselines``: the :data:`BASELINES` variants of this cell from an earlier run with the
     same seed (not solved again). ``placo_cost``: adaptive_floor is also run on PlaCo, for
     its cost and its agreement with the batched run (max |difference|, deg)."""
+    kind, noise, cold, rate = cell
     hand = rig.hand
     m = motion(hand, kind, rate, duration, seed)
     sc = cell_targets(rig, m, noise, seed + 1)
@@ -216,53 +215,51 @@ def run_cell(
     q0 = None if cold else m.q[0]
     out = dict(baselines or {})
     frames = max(1, int(valid.sum()))
-
-    def timed(name, fn):
-        t0 = time.perf_counter()
-        q = fn()
-        out[name] = {
-            **errors(hand, q, m.q),
-            "ms_per_frame": 1e3 * (time.perf_counter() - t0) / frames,
-        }
-
+    solve = lambda solver: ad._solve(solver, T, valid, q0, cold, rate)  # noqa: E731
     if not baselines:
-        solve = lambda solver: ad._solve(solver, T, valid, q0, cold, rate).q  # noqa: E731
-        timed("dls", lambda: solve(DLSSolver(hand)))
-        timed("uncoupled", lambda: solve(CoupledSolver(hand, coupling=None)))
-        timed("defaults", lambda: solve(CoupledSolver(hand)))
-        out["oracle"] = oracle(hand, T, m.q, lambda s: ad._solve(s, T, valid, q0, cold, rate))
+        for name, solver in (
+            ("dls", DLSSolver(hand)),
+            ("uncoupled", CoupledSolver(hand, coupling=None)),
+            ("defaults", CoupledSolver(hand)),
+        ):
+            t0 = time.perf_counter()
+            q = solve(solver).q
+            ms = 1e3 * (time.perf_counter() - t0) / frames
+            out[name] = {**errors(hand, q, m.q), "ms_per_frame": ms}
+        out["oracle"] = oracle(hand, T, m.q, solve)
+    adapt = lambda factory, floor: ad.adapt(  # noqa: E731
+        factory, hand, T, valid=valid, q0=q0, cold=cold, rate_hz=rate, at_least=floor
+    )
+    out.update(adaptive_variants(hand, adapt, m.q, frames, placo_cost))
+    return out
+
+
+def adaptive_variants(hand, adapt, q_true: np.ndarray, frames: int, placo_cost: bool) -> dict:
+    """The adaptive variants of a cell on the batched backend (``adapt(factory, floor)``
+    runs :func:`~coupled_ik.ik.adaptive.adapt` on the cell): errors (deg), ms per frame, the
+    passes and what was learned; with ``placo_cost``, adaptive_floor also on PlaCo: its ms per
+    frame, its all-joint RMSE (deg) and the largest joint difference (deg) from the batched
+    run."""
     fast = fast_factory(hand)
-    runs = [("adaptive", None, fast), ("adaptive_floor", Estimator(), fast)]
-    if placo_cost:
-        runs.append(("placo", Estimator(), lambda e: CoupledSolver(hand, estimator=e)))
-    for name, floor, factory in runs:
+    out = {}
+    for name, floor in (("adaptive", None), ("adaptive_floor", Estimator())):
         t0 = time.perf_counter()
-        res = ad.adapt(
-            factory,
-            hand,
-            T,
-            valid=valid,
-            q0=q0,
-            cold=cold,
-            rate_hz=rate,
-            at_least=floor,
-        )
-        ms = 1e3 * (time.perf_counter() - t0) / frames
-        if name == "placo":
-            mine = out["adaptive_floor"]
-            mine["ms_per_frame_placo"] = ms
-            mine["placo_max_diff_deg"] = float(
-                np.degrees(np.nanmax(np.abs(res.trajectory.q - mine.pop("_q"))))
-            )
-            continue
+        res = adapt(fast, floor)
         out[name] = {
-            **errors(hand, res.trajectory.q, m.q),
-            "ms_per_frame": ms,
+            **errors(hand, res.trajectory.q, q_true),
+            "ms_per_frame": 1e3 * (time.perf_counter() - t0) / frames,
             "passes": res.passes,
             "learned": ad.sigmas_of(res.estimator),
         }
-        if name == "adaptive_floor" and placo_cost:
-            out[name]["_q"] = res.trajectory.q
+    if placo_cost:
+        t0 = time.perf_counter()
+        placo = adapt(lambda e: CoupledSolver(hand, estimator=e), Estimator())
+        mine = out["adaptive_floor"]
+        mine["ms_per_frame_placo"] = 1e3 * (time.perf_counter() - t0) / frames
+        batched_q = res.trajectory.q  # adaptive_floor's, the last of the loop
+        diff = np.nanmax(np.abs(placo.trajectory.q - batched_q))
+        mine["placo_max_diff_deg"] = float(np.degrees(diff))
+        mine["placo_all"] = errors(hand, placo.trajectory.q, q_true)["all"]
     return out
 
 
@@ -367,16 +364,12 @@ def _cell_key(row: dict) -> tuple:
     return (row["motion"], row["noise"], row["start"], row["rate_hz"], row.get("seed"))
 
 
-def run_grid(
-    rig: Rig,
-    cells: list,
-    duration: float,
-    seed: int,
-    baselines: Path | None = None,
-    placo_cost: bool = True,
-) -> list[dict]:
+def run_grid(rig: Rig, cells: list, duration: float, options: argparse.Namespace) -> list[dict]:
     """Every cell (motion, noise, cold, rate) run, a progress line each; the rows.
-    ``baselines``: an earlier run's results file whose non-adaptive variants are kept."""
+    ``options``: the parsed command line (its seed, ``--baselines``: an earlier run's results
+    file whose non-adaptive variants are kept, ``--no-placo-cost``)."""
+    seed, baselines = options.seed, options.baselines
+    placo_cost = not options.no_placo_cost
     kept = {}
     if baselines is not None:
         data = json.loads(Path(baselines).read_text())
@@ -387,10 +380,7 @@ def run_grid(
         key = (kind, label(noise), "cold" if cold else "warm", rate, seed + 7 * j)
         r = run_cell(
             rig,
-            kind,
-            noise,
-            cold,
-            rate,
+            (kind, noise, cold, rate),
             duration,
             seed + 7 * j,
             baselines=kept.get(key),
@@ -435,7 +425,7 @@ def main(argv=None) -> int:
     commit = subprocess.run(
         ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True
     ).stdout.strip()
-    rows = run_grid(rig, cells, DURATION_S[size], a.seed, a.baselines, not a.no_placo_cost)
+    rows = run_grid(rig, cells, DURATION_S[size], a)
     meta = {
         "command": "python -m benchmarks.adaptive "
         + " ".join(argv if argv is not None else sys.argv[1:]),

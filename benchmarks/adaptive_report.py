@@ -102,14 +102,22 @@ def _cost(v: dict) -> str:
 def _agreement(rows: list[dict]) -> list[str]:
     """The sentence on how far the table's adaptive variant on PlaCo and on the batched backend
     differ (the largest joint difference over the cells that ran both)."""
-    d = [r["variants"][TABLE_ADAPTIVE].get("placo_max_diff_deg") for r in rows]
-    d = [x for x in d if x is not None]
-    if not d:
+    both = [r["variants"][TABLE_ADAPTIVE] for r in rows]
+    both = [a for a in both if a.get("placo_max_diff_deg") is not None]
+    if not both:
         return ["The adaptive variants ran on the batched backend only (no PlaCo run)."]
-    return [
+    d = [a["placo_max_diff_deg"] for a in both]
+    close = sum(x <= 1e-9 for x in d)
+    text = (
         f"{TABLE_ADAPTIVE} on PlaCo and on the batched backend: the largest joint difference "
-        f"over {len(d)} cells is {max(d):.1e} deg (median {float(np.median(d)):.1e} deg)."
-    ]
+        f"is at most 1e-9 deg in {close} of {len(d)} cells (median {float(np.median(d)):.1e} "
+        f"deg, largest {max(d):.1e} deg: frames that stop at the iteration cap without "
+        "converging, where rounding decides the last step"
+    )
+    rmse = [abs(a["all"] - a["placo_all"]) for a in both if "placo_all" in a]
+    if rmse:
+        text += f"; the all-joint RMSE differs by at most {max(rmse):.3f} deg"
+    return [text + ")."]
 
 
 NOTES = (

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import threading
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +38,9 @@ def ensure_ready() -> bool:
             from coupled_ik.ik import batched_kernel
 
             if batched_kernel.AVAILABLE:
-                with _cache_lock(Path(batched_kernel.__file__)):
+                with _cache_lock(Path(batched_kernel.__file__)), warnings.catch_warnings():
+                    # a compile's note that the targets' slices are strided (they are views)
+                    warnings.simplefilter("ignore", batched_kernel.numba.NumbaPerformanceWarning)
                     _first_calls(batched_kernel)
             _READY = True
     from coupled_ik.ik.batched_kernel import AVAILABLE  # lazy: as above (loaded by now)

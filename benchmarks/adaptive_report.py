@@ -112,7 +112,8 @@ def _agreement(rows: list[dict]) -> list[str]:
         f"{TABLE_ADAPTIVE} on PlaCo and on the batched backend: the largest joint difference "
         f"is at most 1e-9 deg in {close} of {len(d)} cells (median {float(np.median(d)):.1e} "
         f"deg, largest {max(d):.1e} deg: frames that stop at the iteration cap without "
-        "converging, where rounding decides the last step"
+        "converging, where rounding decides the last step, and on a warm stream the frames "
+        "that follow them"
     )
     rmse = [abs(a["all"] - a["placo_all"]) for a in both if "placo_all" in a]
     if rmse:
@@ -125,8 +126,9 @@ NOTES = (
     "targets 0.5 mm / 1 deg and 3 mm / 6 deg), streams of 3 s (the mix 6 s), cold starts at 33 "
     "frames/s only, one seed per cell: a cell's numbers carry the noise of one draw. The "
     "adaptive variants learn the noise and the coupling (not the temporal prior, "
-    "coupled_ik.ik.adaptive's docstring says why) in up to 4 solves of the recording, so "
-    "their cost per frame is several times the defaults'. The adaptive variants and the "
+    "coupled_ik.ik.adaptive's docstring says why) in up to 4 solves of the recording (on "
+    "PlaCo several times the defaults' cost; the cost column is load-dependent, since the "
+    "cells are short). The adaptive variants and the "
     "oracle's grid are solved on the batched backend (BatchedSolver: PlaCo's problem and "
     "iteration as array code); the baselines (DLS, uncoupled, defaults) on their own solvers. "
     "The cost column gives ms per frame of the defaults on PlaCo and of adaptive_floor on PlaCo "

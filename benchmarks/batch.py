@@ -129,13 +129,17 @@ def memory(work: Path, sizes: list[int], whole_sizes: list[int]) -> list[dict]:
     return rows
 
 
-def make_lab(work: Path, count: int, minutes: tuple[float, float]) -> tuple[Path, int]:
-    lab = work / "lab"
-    lab.mkdir()
+def make_lab(lab: Path, count: int, minutes: tuple[float, float]) -> tuple[Path, int]:
+    """``count`` simulated recordings of ``minutes`` (spread evenly) in ``lab``, five
+    participant folders; each one already there (a lab kept from an earlier run:
+    ``--lab``) is reused. Returns the folder and the total frames."""
     total = 0
     for i, m in enumerate(np.linspace(minutes[0], minutes[1], count)):
-        simulate(lab / f"p{i % 5}" / f"rec{i:03d}.parquet", 60.0 * m, 100 + i)
-        total += int(round(60.0 * m * 100)) + 1
+        path = lab / f"p{i % 5}" / f"rec{i:03d}.parquet"
+        frames = int(round(60.0 * m * 100)) + 1
+        if not (path.exists() and pq.ParquetFile(path).metadata.num_rows == frames):
+            simulate(path, 60.0 * m, 100 + i)
+        total += frames
     return lab, total
 
 
@@ -288,6 +292,12 @@ def main(argv=None) -> int:
     p.add_argument("--recordings", type=int, default=50)
     p.add_argument("--minutes", type=float, nargs=2, default=(1.0, 10.0))
     p.add_argument("--rounds", type=int, default=1, help="interleaved local/Dask rounds")
+    p.add_argument(
+        "--lab",
+        type=Path,
+        help="keep the simulated recordings in this folder and reuse those already there "
+        "(simulating the full size takes many minutes; default: a temporary folder)",
+    )
     args = p.parse_args(argv)
     if args.quick:
         sizes, count, minutes = QUICK["memory_sizes"], QUICK["recordings"], QUICK["minutes"]
@@ -300,7 +310,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="coupled_ik_batch.") as tmp:
         work = Path(tmp)
         mem = memory(work, sizes, whole) if sizes else []
-        lab, frames = make_lab(work, count, tuple(minutes))
+        lab, frames = make_lab(args.lab or work / "lab", count, tuple(minutes))
         tp, parts = throughput(work, lab, frames, args.rounds)
         res = resume(work, lab, count, frames)
     data = {

@@ -400,8 +400,8 @@ def test_failure_midway_removes_temp_file(tmp_path, monkeypatch, suffix, exc_typ
         f.flush()
         written.append(os.fstat(f.fileno()).st_size)
 
-    def failing_parquet(f, arrays):
-        real_parquet(f, arrays)
+    def failing_parquet(f, arrays, metadata=None):
+        real_parquet(f, arrays, metadata)
         f.flush()
         written.append(os.fstat(f.fileno()).st_size)
         raise exc_type("disk gone")

@@ -112,25 +112,33 @@ def residuals(
     w_prior = _prior_weight(estimator, warm, rate_hz)
     ratios = estimator.coupling.ratios() if estimator.coupling is not None else {}
     chains = _chains(hand)
+    ks = [DIGITS.index(d) for d in digits]
+    qs = q[ok]
+    # every digit's frames at once: (D, K, ...) arrays, digit by digit as in ``digits``
+    A, pos, ori = _linearized(chains, ks, qs, [targets[d][ok] for d in digits], digits)
+    H = np.einsum("dmri,r,dmrj->dmij", A, w, A) + w_prior * np.eye(A.shape[3])
+    S = S_data = np.linalg.inv(H)
+    sd = np.sqrt(np.clip(np.diagonal(S_data, axis1=2, axis2=3), 0, None))
     joint_sd = np.full((len(ok), len(names)), np.nan)
-    parts, dip_sd, post = [], {}, {}
-    for d in digits:
-        k = DIGITS.index(d)
-        A, pos, ori = _linearized(chains, k, q[ok][:, chains.index[k]], targets[d][ok], d)
-        H = np.einsum("mri,r,mrj->mij", A, w, A) + w_prior * np.eye(A.shape[2])
-        S_data = np.linalg.inv(H)
-        joint_sd[:, chains.index[k]] = np.sqrt(
-            np.clip(np.diagonal(S_data, axis1=1, axis2=2), 0, None)
+    for i, k in enumerate(ks):
+        joint_sd[:, chains.index[k]] = sd[i]
+    coupled = [i for i, d in enumerate(digits) if d in ratios]
+    dip_sd, post = {digits[i]: np.sqrt(S_data[i, :, 3, 3]) for i in coupled}, {}
+    if coupled:
+        Hc = np.stack(
+            [
+                H[i]
+                + _coupling_precision(estimator.coupling, digits[i], ratios[digits[i]], qs, names)
+                for i in coupled
+            ]
         )
-        if d in ratios:
-            dip_sd[d] = np.sqrt(S_data[:, 3, 3])
-            H = H + _coupling_precision(estimator.coupling, d, ratios[d], q[ok], names)
-        S = np.linalg.inv(H)
-        if d in ratios:
-            g = np.array([0.0, 0.0, -ratios[d], 1.0])
-            post[d] = (np.einsum("i,mij,j->m", g, S, g), S[:, 3, 3])
-        h = w * np.einsum("mri,mij,mrj->mr", A, S, A)
-        parts.append((pos, ori, np.clip(h, 0.0, 1.0)))
+        S = S_data.copy()
+        S[coupled] = np.linalg.inv(Hc)
+        for i in coupled:
+            g = np.array([0.0, 0.0, -ratios[digits[i]], 1.0])
+            post[digits[i]] = (np.einsum("i,mij,j->m", g, S[i], g), S[i, :, 3, 3])
+    h = np.clip(w * np.einsum("dmri,dmij,dmrj->dmr", A, S, A), 0.0, 1.0)
+    parts = [(pos[i], ori[i], h[i]) for i in range(len(digits))]
     res = _assemble(parts, dip_sd, q, ok, joint_sd, names, rate_hz)
     res.coupling_var = {f: v for f, (v, _) in post.items()}
     res.dip_var = {f: v for f, (_, v) in post.items()}
@@ -169,20 +177,29 @@ def _prior_weight(estimator: Estimator, warm: bool, rate_hz: float | None) -> fl
     return w_prior
 
 
-def _linearized(chains: DigitChains, k: int, qd: np.ndarray, T_star: np.ndarray, digit: str):
-    """One digit's linearized data terms at its solved joints ``qd`` (K, 4): the stacked
-    Jacobian ``A`` (K, 6, 4) of position (m/rad) and local-axis orientation (flexion, yaw,
-    roll), and the residuals: position (K, 3) in m, orientation ``log(R^T R*)`` (K, 3) in rad."""
-    m = len(qd)
-    placements = np.broadcast_to(chains.placements[k], (m, *chains.placements[k].shape))
-    axes = np.broadcast_to(chains.axes[k], (m, *chains.axes[k].shape))
-    p, R, Jv, Jw = forward(placements, axes, qd)
-    T_star = np.asarray(T_star, dtype=float)
-    local = list(_axis_index(digit))
+def _linearized(chains: DigitChains, ks: list[int], qs: np.ndarray, T_star: list, digits):
+    """The digits' linearized data terms at their solved joints (``qs``: (K, joints)), all
+    at once: the stacked Jacobians ``A`` (D, K, 6, 4) of position (m/rad) and local-axis
+    orientation (flexion, yaw, roll), and the residuals: position (D, K, 3) in m, orientation
+    ``log(R^T R*)`` (D, K, 3) in rad; ``ks``: the digits' indices in ``DIGITS``, ``T_star``:
+    each digit's (K, 4, 4) targets."""
+    n, m = len(ks), len(qs)
+    placements = np.broadcast_to(chains.placements[ks][:, None], (n, m, 5, 4, 4))
+    axes = np.broadcast_to(chains.axes[ks][:, None], (n, m, 4, 3))
+    qd = np.swapaxes(qs[:, chains.index[ks]], 0, 1)
+    flat = (n * m,)
+    p, R, Jv, Jw = forward(
+        placements.reshape(flat + (5, 4, 4)), axes.reshape(flat + (4, 3)), qd.reshape(flat + (4,))
+    )
+    T = np.stack([np.asarray(t, dtype=float) for t in T_star]).reshape(flat + (4, 4))
     Rt = np.swapaxes(R, 1, 2)
-    e_local = log3(Rt @ T_star[:, :3, :3])[:, local]
-    J_local = -(Rt @ Jw)[:, local]  # d e_local / dq, to first order
-    return np.concatenate([Jv, J_local], axis=1), p - T_star[:, :3, 3], e_local
+    e = log3(Rt @ T[:, :3, :3]).reshape(n, m, 3)
+    J = -(Rt @ Jw).reshape(n, m, 3, 4)  # d e_local / dq, to first order
+    local = [list(_axis_index(d)) for d in digits]
+    e_local = np.stack([e[i][:, c] for i, c in enumerate(local)])
+    J_local = np.stack([J[i][:, c] for i, c in enumerate(local)])
+    A = np.concatenate([Jv.reshape(n, m, 3, 4), J_local], axis=2)
+    return A, (p - T[:, :3, 3]).reshape(n, m, 3), e_local
 
 
 def _coupling_precision(coupling: Coupling, finger: str, ratio: float, q: np.ndarray, names):
@@ -191,9 +208,25 @@ def _coupling_precision(coupling: Coupling, finger: str, ratio: float, q: np.nda
     i_pip = names.index(naming.hand_joint(finger, "middle"))
     i_dip = names.index(naming.hand_joint(finger, "distal"))
     e = q[:, i_dip] - ratio * q[:, i_pip]
-    wc = np.array([coupling.irls_weight(float(x), finger) for x in e])
+    wc = _irls_weights(coupling, finger, e)
     g = np.array([0.0, 0.0, -ratio, 1.0])
     return wc[:, None, None] * np.outer(g, g)[None]
+
+
+def _irls_weights(coupling: Coupling, finger: str, e: np.ndarray) -> np.ndarray:
+    """:meth:`Coupling.irls_weight` of ``finger`` at each residual ``e`` (K,) (rad), as array
+    operations (the same arithmetic, the same values: a frame loop in Python cost a third of
+    the residuals)."""
+    w = coupling.weight_of(finger)
+    if coupling.robust is None or w == 0.0:
+        return np.full(len(e), w)
+    k = coupling.knee_of(finger)
+    if coupling.robust == "cauchy":
+        u = e / k
+        return w / (1.0 + u * u)
+    a = np.abs(e)
+    with np.errstate(divide="ignore"):
+        return np.where(a <= k, w, w * k / a)
 
 
 def _assemble(parts, dip_sd, q, ok, joint_sd, names, rate_hz) -> Residuals:

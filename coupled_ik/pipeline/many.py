@@ -191,7 +191,12 @@ def solve_many(
     tasks = plan(paths, out_dir, format)
     settings = settings_of(args)
     tracking = args.track_alignment or args.track_rate is not None
-    settings["estimator"] = used(pipeline_for(args), tracking=tracking)  # what solves
+    pipeline = pipeline_for(args)  # built once here, inherited by forked workers
+    settings["estimator"] = used(pipeline, tracking=tracking)  # what solves
+    if scheduler is None and pipeline.backend_for(_sequential(args)) == "batched":
+        # numba's kernel loaded once, before the fork: the local workers and those of a
+        # --dask-local cluster (forked too) inherit it
+        batched_warm.ensure_ready()
     bar = _Bar(tasks, progress)
     with bar:
         if scheduler is not None or dask_local:
@@ -208,9 +213,6 @@ def solve_many(
 
 
 def _run_local(work: Work) -> None:
-    pipeline = pipeline_for(work.args)  # built once here, inherited by the forked workers
-    if pipeline.backend_for(_sequential(work.args)) == "batched":
-        batched_warm.ensure_ready()  # numba's kernel loaded once, before the fork
     labels = [work.label(item) for item in work.items]
     parallel.map_tasks(
         work.call, work.items, work.workers, work.bar.frames, work.finished, labels=labels

@@ -251,3 +251,34 @@ def test_noise_scale_leaves_out_the_residuals_the_fit_absorbed():
     assert ad.robust_scale(r, h) == pytest.approx(2.0, rel=0.05)
     # with too few left below the cap, all of them, capped: an underestimate
     assert ad.robust_scale(r[1995:], h[1995:]) < 1.5
+
+
+def test_coupling_weights_as_arrays_are_the_couplings_own():
+    """The residuals' IRLS weights, computed for every frame at once, are
+    ``Coupling.irls_weight`` of each residual: Cauchy, Huber, Gaussian, a finger without."""
+    from coupled_ik.ik.adaptive_residuals import _irls_weights
+
+    e = np.radians(np.r_[-40.0, -3.0, 0.0, 0.5, 2.0, 7.5, 60.0])
+    sigmas = {"index": 6.0, "middle": 15.0, "ring": 30.0, "little": math.inf}
+    for robust in ("cauchy", "huber", None):
+        c = Coupling(ratio=0.7, sigma_deg=sigmas, robust=robust)
+        for f in sigmas:
+            want = [c.irls_weight(float(x), f) for x in e]
+            assert _irls_weights(c, f, e).tolist() == want
+
+
+def test_residuals_of_one_digit_are_its_rows_of_all(hand, free):
+    """The digits' residuals, computed together, are each digit's own: a recording of the
+    index alone gives the index's rows of the five digits' residuals and leverages."""
+    T = _targets(hand, free[:30], 1.0, 2.0)
+    q = CoupledSolver(hand).solve_trajectory(T, q0=free[0], rate_hz=RATE).q
+    every = ad.residuals(hand, T, q, Estimator(), rate_hz=RATE)
+    alone = ad.residuals(hand, {"index": T["index"]}, q, Estimator(), rate_hz=RATE)
+    k, n = hand.digits.index("index"), len(hand.digits)
+    np.testing.assert_allclose(alone.position, every.position[k::n], rtol=1e-12, atol=1e-15)
+    for a, b in (
+        (alone.orientation_leverage, every.orientation_leverage[k::n]),
+        (alone.dip_sd["index"], every.dip_sd["index"]),
+        (alone.coupling_var["index"], every.coupling_var["index"]),
+    ):
+        np.testing.assert_allclose(a, b, rtol=1e-12)

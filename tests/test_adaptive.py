@@ -182,8 +182,8 @@ def test_commands_without_a_recording_refuse_auto(hand):
 
 
 def test_residuals_are_the_fingertips_own(hand, free):
-    """The residuals (computed at once per digit with the closed-form chains) are FK of the
-    solution minus the target, frame by frame, and the leverages lie in [0, 1]."""
+    """The residuals (every frame and digit at once, with the closed-form chains) are FK of
+    the solution minus the target, frame by frame, and the leverages lie in [0, 1]."""
     T = _targets(hand, free[:40], 1.0, 2.0)
     q = CoupledSolver(hand).solve_trajectory(T, q0=free[0], rate_hz=RATE).q
     res = ad.residuals(hand, T, q, Estimator(), rate_hz=RATE)

@@ -5,8 +5,9 @@ Per frame and digit: the fingertip position residual (m), the orientation residu
 ``log(R^T R*)`` in the fingertip's local axes (rad), the digit's linearized problem (the stacked
 Jacobian ``A``, the data weights ``W``, the prior precision ``P``) and from it each component's
 leverage ``h = diag(W A (A^T W A + P)^-1 A^T)`` and each joint's data posterior standard
-deviation. The frames are computed at once per digit with the closed-form chain kinematics
-(:mod:`~coupled_ik.ik.batched_kinematics`).
+deviation. Every (frame, digit) pair is computed at once, as array operations, with the
+closed-form chain kinematics (:mod:`~coupled_ik.ik.batched_kinematics`): no Python loop over
+frames.
 """
 
 from __future__ import annotations
@@ -92,7 +93,7 @@ def residuals(
 ) -> Residuals:
     """The residuals of a solved trajectory and their leverages (module docstring).
 
-    The frames are computed at once per digit with the closed-form chain kinematics
+    Every (frame, digit) pair is computed at once with the closed-form chain kinematics
     (:mod:`~coupled_ik.ik.batched_kinematics`): the residuals cost a fraction of a solve.
 
     Args:

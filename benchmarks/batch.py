@@ -420,7 +420,7 @@ def _overhead_lines(rows: list[dict], parts: dict) -> list[str]:
 def _memory_lines(mem: list[dict]) -> list[str]:
     if not mem:
         return [
-            "Memory against length: `benchmarks/batch_memory.py` (results/batch_memory*.md).",
+            "Memory against length: `benchmarks/batch_memory.py` (results/batch_memory.md).",
             "",
         ]
     head = ["frames", "batch peak RSS [MB]", "batch wall [s]", "solve peak RSS [MB]"]

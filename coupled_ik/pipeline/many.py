@@ -320,7 +320,7 @@ def limit_heap_growth() -> None:
     """Make freed memory go back to the system, so that a long batch's peak RSS does not
     grow with its length: pyarrow's system allocator (its default mimalloc pool keeps what it
     freed) and, on glibc, a fixed mmap threshold of 256 KiB (arrays above it are mapped and
-    unmapped instead of leaving holes in the heap). See benchmarks/results/batch_memory_*.md."""
+    unmapped instead of leaving holes in the heap). See benchmarks/results/batch_memory.md."""
     global _HEAP_LIMITED
     if _HEAP_LIMITED:
         return

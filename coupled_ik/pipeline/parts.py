@@ -32,7 +32,7 @@ from coupled_ik.pipeline.batch import CHUNK_LEAD_IN, MIN_FRAMES_PER_JOB
 CHUNK_FRAMES = blocks.BLOCK_FRAMES
 """Frames of one chunk of a long recording in a batch (500 s at 100 Hz): one block of the
 block-wise solve (:mod:`coupled_ik.pipeline.blocks`), whatever the recording's length, so that
-a worker holds the same at every length (benchmarks/results/batch_memory_*.md)."""
+a worker holds the same at every length (benchmarks/results/batch_memory.md)."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -31,13 +31,13 @@ import json
 import math
 import os
 import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+from benchmarks import meta as bench_meta
 from benchmarks.accuracy_session import Rig
 from benchmarks.adaptive_report import (  # noqa: F401  (COUPLED, the report: the module's API)
     ADAPTIVE,
@@ -422,9 +422,7 @@ def main(argv=None) -> int:
     cells = [(k, n, False, r) for k in a.motions for n in NOISES[size] for r in rates]
     cells += [(k, n, True, r) for k in a.motions for n in NOISES[size] for r in cold_rates]
     t_start = time.time()
-    commit = subprocess.run(
-        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True
-    ).stdout.strip()
+    commit = bench_meta.source_state()
     rows = run_grid(rig, cells, DURATION_S[size], a)
     meta = {
         "command": "python -m benchmarks.adaptive "

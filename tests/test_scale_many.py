@@ -15,7 +15,7 @@ import pytest
 from coupled_ik.cli import main
 from coupled_ik.errors import CoupledIKError
 from coupled_ik.io.recordings import read_table, write_table
-from coupled_ik.pipeline import manifest, many, parallel
+from coupled_ik.pipeline import manifest, many, parallel, parts
 
 
 @pytest.fixture(scope="module")
@@ -135,6 +135,33 @@ def test_the_local_workers_are_a_pool_forked_once():
     pids = {pid for pid, _ in out}
     assert len(pids) == 2 and os.getpid() not in pids  # two workers took all twelve
     assert {parent for _, parent in out} == {os.getpid()} and sum(seen) == 12
+
+
+def test_a_csv_chunk_starts_at_its_line_found_without_parsing(tmp_path, monkeypatch):
+    path = tmp_path / "r.csv"
+    t = np.arange(500) * 0.01
+    write_table(path, {"time": t, "index_f_joint": np.linspace(0.0, 1.0, 500)})
+    for row in (1, 7, 250, 499, 3):  # counted on from the last line found, or afresh
+        where, first = parts._csv_line(path, row, piece=64)  # pieces shorter than lines
+        with open(path, "rb") as f:
+            f.seek(where["first_byte"])
+            assert first == row and float(f.readline().split(b",")[0]) == t[row]
+    assert parts._csv_line(path, 600) == ({}, 0)  # past the end: from the start
+    lines = path.read_bytes().split(b"\n")
+    for cut in (b"\n\n", b"\r"):  # an empty line, a lone CR after row 3: from the start
+        (tmp_path / "bad.csv").write_bytes(b"\n".join(lines[:5]) + cut + b"\n".join(lines[5:]))
+        assert parts._csv_line(tmp_path / "bad.csv", 10) == ({}, 0)
+    # a batch of a CSV in six chunks: the numbers of the recording solved whole
+    src = tmp_path / "long.csv"
+    assert main(["simulate", "-o", str(src), "--motion", "free", "--duration", "60"]) == 0
+    monkeypatch.setattr(parts, "CHUNK_FRAMES", 1000)
+    assert many.solve_many([src], tmp_path / "chunks", jobs=2, progress=False)["frames"] == [6001]
+    assert many.solve_many([src], tmp_path / "whole", jobs=1, progress=False)["frames"] == [6001]
+    a = read_table(tmp_path / "chunks" / "long_solved.csv")
+    b = read_table(tmp_path / "whole" / "long_solved.csv")
+    assert np.array_equal(a.time, b.time)
+    joints = [n for n in b.names if n.endswith("_joint")]
+    assert max(float(np.nanmax(np.abs(a[n] - b[n]))) for n in joints) < 1e-6  # the lead-ins
 
 
 def test_solve_of_several_recordings_into_a_folder_is_resumable(inputs, tmp_path, capsys):

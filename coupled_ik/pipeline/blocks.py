@@ -44,12 +44,13 @@ class _CannotStream(Exception):
 
 
 def iter_blocks(
-    path: Path, block: int = BLOCK_FRAMES, first_row_group: int = 0
+    path: Path, block: int = BLOCK_FRAMES, first_row_group: int = 0, first_byte: int = 0
 ) -> Iterator[Recording]:
     """Recordings of at most ``block`` frames (CSV: about that many) in file order, with the
-    schema checked and time finite and strictly increasing across blocks; a Parquet file's
-    row groups before ``first_row_group`` are not read (a chunk of a batch's long recording:
-    :mod:`coupled_ik.pipeline.parts`).
+    schema checked and time finite and strictly increasing across blocks. A chunk of a
+    batch's long recording (:mod:`coupled_ik.pipeline.parts`) starts later: a Parquet file's
+    row groups before ``first_row_group`` are not read, nor a CSV's bytes before
+    ``first_byte`` (the start of a line; 0: the first after the header).
 
     Raises:
         _CannotStream: anything the full reader reports with a better message.
@@ -59,7 +60,7 @@ def iter_blocks(
     parquet = path.suffix.lower() == ".parquet"
     batches = _parquet_batches(path, block, first_row_group) if parquet else None
     if batches is None:
-        batches = _csv_batches(path, block)
+        batches = _csv_batches(path, block, first_byte)
     last = -math.inf
     try:
         for batch in batches:
@@ -105,7 +106,7 @@ def _parquet_batches(path: Path, block: int, first_row_group: int = 0):
         yield from pf.read_row_group(i).to_batches(max_chunksize=block)
 
 
-def _csv_batches(path: Path, block: int):
+def _csv_batches(path: Path, block: int, first_byte: int = 0):
 
     with open(path, "rb") as f:
         header = f.readline()
@@ -121,17 +122,20 @@ def _csv_batches(path: Path, block: int):
     read = pacsv.ReadOptions(use_threads=False, block_size=2 * size + len(header))
     # Each block of lines parsed on its own: pyarrow's streaming reader (open_csv) holds
     # hundreds of MB ahead of the batches it gives (830 MB of a 780 MB file at the first).
-    for lines in _line_blocks(path, size):
+    for lines in _line_blocks(path, size, first_byte):
         table = pacsv.read_csv(
             pa.py_buffer(header + lines), read_options=read, convert_options=convert
         )
         yield from table.to_batches()
 
 
-def _line_blocks(path: Path, size: int):
-    """The file after its header in pieces of about ``size`` bytes that end at a line end."""
+def _line_blocks(path: Path, size: int, first_byte: int = 0):
+    """The file after its header (from ``first_byte``, where not 0) in pieces of about
+    ``size`` bytes that end at a line end."""
     with open(path, "rb") as f:
         f.readline()
+        if first_byte:
+            f.seek(first_byte)
         rest = b""
         while data := f.read(size):
             data = rest + data

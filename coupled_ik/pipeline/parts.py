@@ -74,13 +74,13 @@ def part_path(output: Path, k: int) -> Path:
 
 
 def _rows(path: Path, start: int, stop: int | None) -> Iterator[Recording]:
-    """Blocks of the rows ``start:stop`` of a recording. The rows before them are read and
-    checked too, from the file's start (CSV) or from the row group holding row ``start - 1``
-    (Parquet): each pair of consecutive times is then checked by some chunk, so a bad time
-    anywhere fails the recording."""
-    group, pos = _row_group_of(path, start - 1)
+    """Blocks of the rows ``start:stop`` of a recording. Reading starts at the Parquet row
+    group, or the CSV line, of row ``start - 1`` (:func:`_start_of`), and that row is checked
+    with the rest: each pair of consecutive times is then checked by some chunk, so a bad
+    time anywhere fails the recording."""
+    where, pos = _start_of(path, start - 1)
     try:
-        for rec in blocks.iter_blocks(path, first_row_group=group):
+        for rec in blocks.iter_blocks(path, **where):
             n = len(rec)
             lo, hi = max(start, pos), pos + n if stop is None else min(stop, pos + n)
             if lo < hi:
@@ -95,22 +95,66 @@ def _rows(path: Path, start: int, stop: int | None) -> Iterator[Recording]:
             yield blocks._slice(rec, max(start, pos), end)
 
 
-def _row_group_of(path: Path, row: int) -> tuple[int, int]:
-    """(index, first row) of the Parquet row group holding ``row``; (0, 0) for a CSV, a row
-    before the first, or a file whose metadata cannot be read (the reader reports it)."""
-    if row <= 0 or path.suffix.lower() != ".parquet":
-        return 0, 0
+def _start_of(path: Path, row: int) -> tuple[dict[str, int], int]:
+    """Where to read from for row ``row``: :func:`~coupled_ik.pipeline.blocks.iter_blocks`'s
+    start argument and the first row read there. A Parquet file's row group holding ``row``;
+    a CSV's line of ``row`` (:func:`_csv_line`); the file's start (``{}, 0``) for a row
+    before the first or where the metadata or the lines do not say (the reader then judges
+    the file from its start)."""
+    if row <= 0:
+        return {}, 0
+    if path.suffix.lower() != ".parquet":
+        return _csv_line(path, row)
     try:
         meta = pq.ParquetFile(path).metadata
     except Exception:  # read from the start, where the streaming reader judges it
-        return 0, 0
+        return {}, 0
     first = 0
     for i in range(meta.num_row_groups):
         n = meta.row_group(i).num_rows
         if row < first + n:
-            return i, first
+            return {"first_row_group": i}, first
         first += n
-    return 0, 0
+    return {}, 0
+
+
+def _csv_line(path: Path, row: int, piece: int = 1 << 20) -> tuple[dict[str, int], int]:
+    """``({"first_byte": offset}, row)``: the byte offset of data line ``row`` (0: the first
+    after the header), found by counting line ends, not parsing. Only where every line before
+    it is one row as the parser sees it (no empty line, no carriage return but in CRLF; a CRLF
+    cut by a piece's end counts as not): else, or in a shorter file, ``({}, 0)``. The count
+    goes on from the last line found in the same file in this process (a worker takes a
+    recording's chunks in order)."""
+    stat = path.stat()
+    key = (str(path), stat.st_size, stat.st_mtime_ns)
+    known = _LINES.get(key)
+    with open(path, "rb") as f:
+        header = f.readline()
+        at, offset, prev = (0, len(header), header[-2:]) if known is None else known
+        if at > row:
+            at, offset, prev = 0, len(header), header[-2:]
+        f.seek(offset)
+        while at < row:
+            data = f.read(piece)
+            if not data:
+                return {}, 0
+            ends = data.count(b"\n")
+            if at + ends >= row:
+                cut = -1
+                for _ in range(row - at):
+                    cut = data.index(b"\n", cut + 1)
+                data, ends = data[: cut + 1], row - at
+            crs = data.count(b"\r")
+            seen = prev + data
+            if b"\n\n" in seen or crs and (b"\n\r\n" in seen or crs != data.count(b"\r\n")):
+                return {}, 0
+            at, offset, prev = at + ends, offset + len(data), data[-2:]
+    _LINES.clear()  # one file at a time
+    _LINES[key] = (row, offset, prev)
+    return {"first_byte": offset}, row
+
+
+_LINES: dict[tuple, tuple[int, int, bytes]] = {}  # (path, size, mtime) -> (row, offset, tail)
 
 
 def solve_chunk(

@@ -132,14 +132,13 @@ def memory(work: Path, sizes: list[int], whole_sizes: list[int]) -> list[dict]:
 def make_lab(lab: Path, count: int, minutes: tuple[float, float]) -> tuple[Path, int]:
     """``count`` simulated recordings of ``minutes`` (spread evenly) in ``lab``, five
     participant folders; each one already there (a lab kept from an earlier run:
-    ``--lab``) is reused. Returns the folder and the total frames."""
+    ``--lab``) is reused. Returns the folder and the total frames (from the files)."""
     total = 0
     for i, m in enumerate(np.linspace(minutes[0], minutes[1], count)):
         path = lab / f"p{i % 5}" / f"rec{i:03d}.parquet"
-        frames = int(round(60.0 * m * 100)) + 1
-        if not (path.exists() and pq.ParquetFile(path).metadata.num_rows == frames):
+        if not path.exists():
             simulate(path, 60.0 * m, 100 + i)
-        total += frames
+        total += pq.ParquetFile(path).metadata.num_rows
     return lab, total
 
 

@@ -5,7 +5,8 @@ A chunk is rows ``start:stop`` of the input file. Each chunk but the first first
 :data:`~coupled_ik.pipeline.batch.CHUNK_LEAD_IN` frames before it, cold-started, and starts
 warm from their last valid solution, as ``--jobs`` splits one recording
 (``Pipeline.solve_recording``); inside a chunk the frames are read, solved and written in
-blocks (:mod:`coupled_ik.pipeline.blocks`). Each chunk writes a hidden part file beside the
+blocks (:mod:`coupled_ik.pipeline.blocks`), read from the Parquet row group or the CSV line
+just before the chunk, not from the file's start. Each chunk writes a hidden part file beside the
 output (atomically); :func:`join` appends the parts into the output in one atomic write and
 removes them. A chunk is the same function of the same file on every backend, so the local
 and the Dask backends give the same numbers.

@@ -111,9 +111,8 @@ def _agreement(rows: list[dict]) -> list[str]:
     text = (
         f"{TABLE_ADAPTIVE} on PlaCo and on the batched backend: the largest joint difference "
         f"is at most 1e-9 deg in {close} of {len(d)} cells (median {float(np.median(d)):.1e} "
-        f"deg, largest {max(d):.1e} deg: frames that stop at the iteration cap without "
-        "converging, where rounding decides the last step, and on a warm stream the frames "
-        "that follow them"
+        f"deg, largest {max(d):.1e} deg; batched.md compares the backends frame by frame, "
+        "on the frames both converged"
     )
     rmse = [abs(a["all"] - a["placo_all"]) for a in both if "placo_all" in a]
     if rmse:

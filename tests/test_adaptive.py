@@ -242,6 +242,17 @@ def test_resolution_sees_white_target_noise_and_floors_a_cold_adapt(hand, free):
     # data's resolution, and near the truth
     res = ad.adapt(lambda e: BatchedSolver(hand, estimator=e), hand, noisy, cold=True, rate_hz=RATE)
     assert sp <= res.estimator.sigma_position_mm < 1.3
+    # so does a warm solve without a temporal prior: nothing ties a frame to the others
+    free_est = Estimator(sigma_motion_deg=None)
+    res = ad.adapt(
+        lambda e: BatchedSolver(hand, estimator=e),
+        hand,
+        noisy,
+        estimator=free_est,
+        q0=free[0],
+        rate_hz=RATE,
+    )
+    assert sp <= res.estimator.sigma_position_mm < 1.3
 
 
 def test_noise_scale_leaves_out_the_residuals_the_fit_absorbed():

@@ -158,8 +158,8 @@ def test_fixed_values_are_recorded_as_given_and_csv_gets_a_sidecar_only_when_lea
 def test_solvers_without_an_estimator_record_their_name(recording, tmp_path, capsys):
     out = tmp_path / "dls.parquet"
     assert _solve(recording, out, "--solver", "dls") == 0
-    assert au.read_used(out) == {"format": 1, "solver": "dls", "backend": "placo"}
-    assert "solver: dls (placo backend)" in capsys.readouterr().out
+    assert au.read_used(out) == {"format": 1, "solver": "dls"}
+    assert "solver: dls\n" in capsys.readouterr().out
 
 
 def test_csv_has_no_place_for_metadata(tmp_path):
@@ -275,3 +275,20 @@ def test_alignment_tracking_records_the_backend_that_ran_it(recording, tmp_path)
     assert record["backend"] == "placo" and record["solver"] == "coupled"
     assert _solve(recording, out) == 0
     assert au.read_used(out)["backend"] == "batched"  # auto, without tracking
+
+
+def test_a_sidecar_that_cannot_be_written_is_refused_before_the_table(recording, tmp_path):
+    """A folder where the CSV output's sidecar goes: a RecordingError naming the sidecar, exit
+    code 2, and neither file written (both are written, or neither)."""
+    csv = tmp_path / "o.csv"
+    au.sidecar_path(csv).mkdir()
+    assert _solve(recording, csv, "--coupling", "auto") == 2
+    assert not csv.exists()
+
+
+def test_a_corrupt_record_is_an_error_naming_its_file(tmp_path):
+    csv = tmp_path / "o.csv"
+    write_table(csv, {"time": [0.0, 0.01]})
+    au.sidecar_path(csv).write_text("{not json")
+    with pytest.raises(RecordingError, match=r"o\.csv\.estimator\.json.*not JSON"):
+        au.read_used(csv)

@@ -207,8 +207,9 @@ UNCERTAINTY_OPTIONS = (
         help="the glove's noise: MM,DEG (fingertip position sigma in mm, flexion orientation "
         "sigma in degrees), MM,FLEX,YAW,ROLL (the orientation sigma per axis, degrees; inf "
         "ignores one), or auto: the position and per-axis orientation sigmas learned from "
-        "the recording's residuals, never below the defaults nor below --sigma-position-mm / "
-        "--sigma-orientation-deg if given (coupled_ik.ik.adaptive; solve only), recorded as "
+        "the recording's residuals, never below the starting sigmas (the defaults, or "
+        "--sigma-position-mm / --sigma-orientation-deg where given; coupled_ik.ik.adaptive; "
+        "solve only), recorded as "
         "--coupling auto is; default: the fixed priors",
     ),
     option(

@@ -124,7 +124,7 @@ def robust_scale(r: np.ndarray, h: np.ndarray) -> float:
     fewer than :data:`MIN_RESIDUALS` are); NaN without any.
 
     Those beyond the cap are left out rather than capped: the fit absorbed nearly all of their
-    noise, and a capped correction under-corrects them, which pulled the estimate below the
+    noise, and a capped correction under-corrects them, which pulls the estimate below the
     truth wherever most of the residuals are such (a weak temporal prior at a low frame rate).
     Which residuals have a high leverage depends on the problem, not on their noise, so the
     selection leaves the corrected residuals' scale unbiased."""
@@ -338,7 +338,8 @@ def adapt(
         tolerance: stop when every learned sigma changes by less than this fraction.
         at_least: floors of the learned noise sigmas (e.g. the population prior
             ``Estimator()``: noise is learned where the glove is worse than the prior says);
-            ``cold``: raised to the data's resolution (:func:`data_floor`, module docstring).
+            ``cold`` or without a temporal prior: raised to the data's resolution
+            (:func:`data_floor`, module docstring).
         learn_frames: learn from at most this many frames (windows of
             :data:`LEARN_WINDOW_S`, evenly spread, the first at frame 0), then solve every
             frame once with what was learned: the cost of a long recording is then about one
@@ -349,8 +350,8 @@ def adapt(
     est = estimator if estimator is not None else Estimator()
     n = len(next(iter(targets.values())))
     valid = np.ones(n, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
-    if cold:  # each frame's fit absorbs its noise: the floor is the data's resolution
-        at_least = data_floor(targets, valid, at_least)
+    if cold or not est.has_motion_prior:  # each frame's fit absorbs its noise (no prior ties
+        at_least = data_floor(targets, valid, at_least)  # it to the others): the resolution
     sub = learning_frames(valid, learn_frames, rate_hz)
     history: list[Estimator] = []
     traj, stale = None, False

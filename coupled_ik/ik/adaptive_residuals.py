@@ -216,8 +216,7 @@ def _coupling_precision(coupling: Coupling, finger: str, ratio: float, q: np.nda
 
 def _irls_weights(coupling: Coupling, finger: str, e: np.ndarray) -> np.ndarray:
     """:meth:`Coupling.irls_weight` of ``finger`` at each residual ``e`` (K,) (rad), as array
-    operations (the same arithmetic, the same values: a frame loop in Python cost a third of
-    the residuals)."""
+    operations (the same arithmetic, the same values, without a Python loop over frames)."""
     w = coupling.weight_of(finger)
     if coupling.robust is None or w == 0.0:
         return np.full(len(e), w)

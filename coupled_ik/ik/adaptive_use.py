@@ -19,7 +19,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from coupled_ik.errors import CoupledIKError
+from coupled_ik.errors import CoupledIKError, RecordingError
 from coupled_ik.ik.adaptive import (
     _DEG,
     _MAD,
@@ -33,7 +33,7 @@ from coupled_ik.ik.adaptive import (
     residuals,
 )
 from coupled_ik.ik.estimator import AUTO, Estimator
-from coupled_ik.io.atomic import write_text_atomic
+from coupled_ik.io.atomic import check_target, write_text_atomic
 from coupled_ik.io.table_write import check_output, write_table
 from coupled_ik.models.hand import HandModel
 from coupled_ik.naming import LONG_FINGERS
@@ -176,20 +176,17 @@ def used(
     *,
     tracking: bool | None = None,
 ) -> dict[str, Any]:
-    """What solves a recording in ``pipeline``: the solver, the backend that runs it and, for
-    a solver with an estimator, :func:`estimator_record` of it at the data's ``rate_hz``,
-    with what ``fit`` (:func:`fit_pipeline`) learned and from how many frames
+    """What solves a recording in ``pipeline``: the solver and, for a solver with an
+    estimator, the backend that runs it and :func:`estimator_record` of it at the data's
+    ``rate_hz``, with what ``fit`` (:func:`fit_pipeline`) learned and from how many frames
     (``learned_from``). ``tracking``: with alignment tracking (None: as the pipeline's
     tracker is set). The record in a Parquet output's metadata (:data:`ESTIMATOR_KEY`), a
     CSV output's sidecar (:data:`ESTIMATOR_SUFFIX`), a batch's manifest and solve's summary
     (``docs/formats.md``)."""
-    out: dict[str, Any] = {
-        "format": 1,
-        "solver": pipeline.solver.name,
-        "backend": pipeline.backend_for(tracking),
-    }
+    out: dict[str, Any] = {"format": 1, "solver": pipeline.solver.name}
     est = getattr(pipeline.solver, "estimator", None)
-    if est is not None:
+    if est is not None:  # a solver without an estimator runs its own loop: no backend
+        out["backend"] = pipeline.backend_for(tracking)
         out.update(estimator_record(est, fit.learned if fit else (), rate_hz))
     if fit is not None and fit.learned:
         out["learned_from"] = {"frames": fit.frames, "solves": fit.solves}
@@ -224,11 +221,20 @@ def write_solved(
     text = json.dumps(record, sort_keys=True)
     parquet = path.suffix.lower() == ".parquet"
     sidecar = sidecar_path(path)
+    side = not parquet and "learned_from" in record
+    if side:  # checked before the table is written: both are written, or neither
+        try:
+            check_target(sidecar)
+        except OSError as exc:
+            raise RecordingError(f"cannot write: {exc.strerror}", sidecar) from None
     if sidecar.is_file():
         sidecar.unlink()
     write_table(path, columns, inputs=inputs, metadata={ESTIMATOR_KEY: text} if parquet else None)
-    if not parquet and "learned_from" in record:
-        write_text_atomic(sidecar, json.dumps(record, indent=2, sort_keys=True) + "\n")
+    if side:
+        try:
+            write_text_atomic(sidecar, json.dumps(record, indent=2, sort_keys=True) + "\n")
+        except OSError as exc:
+            raise RecordingError(f"cannot write: {exc.strerror}", sidecar) from None
     return path
 
 
@@ -240,10 +246,16 @@ def read_used(path: str | os.PathLike[str]) -> dict[str, Any] | None:
         import pyarrow.parquet as pq  # lazy: pyarrow stays off the start-up path
 
         meta = pq.read_schema(path).metadata or {}
-        text = meta.get(ESTIMATOR_KEY.encode())
-        return None if text is None else json.loads(text)
-    sidecar = sidecar_path(path)
-    return json.loads(sidecar.read_text()) if sidecar.is_file() else None
+        text, where = meta.get(ESTIMATOR_KEY.encode()), path
+    else:
+        where = sidecar_path(path)
+        text = where.read_text() if where.is_file() else None
+    if text is None:
+        return None
+    try:
+        return json.loads(text)
+    except ValueError as exc:
+        raise RecordingError(f"the estimator record is not JSON ({exc})", where) from None
 
 
 def describe(est: Estimator, learned: Iterable[str] = LEARNABLE) -> str:
@@ -288,8 +300,8 @@ def fit_pipeline(pipeline: Any, rec: Any, learn: Iterable[str]) -> Fit:
     and what was learned (:class:`Fit`).
 
     The learning solves run on the solver the pipeline's backend resolves to
-    (``pipeline.batch_solver``: the batched backend's
-    :class:`~coupled_ik.ik.batched.BatchedSolver` where it solves the problem, else the
+    (``pipeline.backend_for()``: the batched backend's
+    :class:`~coupled_ik.ik.batched.BatchedSolver` where it solves the recording, else the
     coupled solver itself), so that learning costs what the pipeline's own solve costs.
 
     Args:
@@ -309,7 +321,7 @@ def fit_pipeline(pipeline: Any, rec: Any, learn: Iterable[str]) -> Fit:
     if not valid.any():
         return Fit(pipeline, "nothing (no valid frame)", (), 0, 0, 0.0)
     start, t0 = solver.estimator, time.perf_counter()
-    backend_solver = pipeline.batch_solver
+    backend_solver = pipeline.batch_solver if pipeline.backend_for() == "batched" else solver
     out = adapt(
         lambda e: like(backend_solver, e),
         pipeline.hand,

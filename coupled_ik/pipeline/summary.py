@@ -13,6 +13,7 @@ import numpy as np
 
 from coupled_ik.ik.base import Trajectory
 from coupled_ik.ik.coupling import DEFAULT_COUPLING
+from coupled_ik.naming import LONG_FINGERS
 
 
 @dataclasses.dataclass
@@ -189,7 +190,7 @@ def options_text(record: dict[str, Any], groups: Iterable[str]) -> str:
         elif group == "coupling" and value is None:
             words.append("--no-coupling")
         elif group == "coupling":
-            fingers = value["fingers"].values()
+            fingers = [value["fingers"][f] for f in LONG_FINGERS]  # the options' order
             words.append("--coupling-ratio " + " ".join(_num(v["ratio"]) for v in fingers))
             words.append("--coupling " + ",".join(_num(v["sigma_deg"]) for v in fingers))
             if (value["robust"], value["scale"]) != (
@@ -209,7 +210,7 @@ def estimator_lines(record: dict[str, Any], learn_elapsed: float = 0.0) -> list[
     """The summary's lines of an estimator record: what was learned from the recording
     (from how many frames, in how many solves and seconds) and what was given."""
     if "noise" not in record:  # a solver without an estimator
-        return [f"solver: {record['solver']} ({record['backend']} backend)"]
+        return [f"solver: {record['solver']}"]
     learned = [g for g, k in _GROUPS.items() if (record[k] or {}).get("learned")]
     given = [g for g in _GROUPS if g not in learned]
     lines = []

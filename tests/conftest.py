@@ -22,6 +22,7 @@ atexit.register(shutil.rmtree, os.environ["COUPLED_IK_CACHE_DIR"], ignore_errors
 # runs the rest on two pytest workers (pytest-xdist) and these alone afterwards, so that a
 # neighbour never takes the CPU they time themselves against.
 SERIAL_MODULES = {
+    "test_batch_bench.py",
     "test_exports_rosbag_live.py",
     "test_record_stream.py",
     "test_record_thread.py",

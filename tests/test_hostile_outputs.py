@@ -115,7 +115,9 @@ def test_sigterm_during_a_solve_leaves_no_temporary_file(tmp_path):
     write_table(big, {"time": t, **{k: np.tile(v, reps) for k, v in rec.columns.items()}})
     out = tmp_path / "out.csv"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "coupled_ik.cli", "solve", str(big), "-o", str(out), "-j", "1"],
+        # placo: frame by frame, still solving 2 s in (the batched backend may be done by then)
+        [sys.executable, "-m", "coupled_ik.cli", "solve", str(big), "-o", str(out), "-j", "1"]
+        + ["--backend", "placo"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

@@ -89,13 +89,13 @@ def _run_arguments(p: argparse.ArgumentParser) -> None:
         "--backend",
         choices=BACKENDS,
         default="auto",
-        help="what solves the recording: auto (default: batched where it solves the problem "
-        "exactly with its compiled kernel, the coupled solver with settings it supports, a hand "
-        "from a profile, no alignment tracking, the fast extra; else placo), placo (the "
-        "reference) or batched (the same "
-        "problem and iteration as array code, the same answers: a numba kernel where the "
-        "fast extra is installed, compiled once and cached, else numpy; see "
-        "benchmarks/results/batched.md); the line of each recording names the one that ran",
+        help="what solves the recording: auto (default: batched where it solves the same "
+        "problem with its compiled kernel: the coupled solver with settings it supports, a "
+        "hand from a profile, no alignment tracking, the fast extra; else placo), placo (the "
+        "reference) or batched (the same problem and iteration as array code, PlaCo's answers "
+        "to rounding on converged frames: a numba kernel where the fast extra is installed, "
+        "compiled once and cached, else numpy; see benchmarks/results/batched.md); the "
+        "summary of one recording names the one that ran, a batch's manifests record it",
     )
     p.add_argument(
         "-j",
@@ -103,10 +103,11 @@ def _run_arguments(p: argparse.ArgumentParser) -> None:
         type=_jobs,
         default=None,
         metavar="N",
-        help="worker processes (default: one per core): a recording is split into N "
-        "contiguous chunks, each but the first starting a little earlier (a lead-in of "
-        "frames, solved and thrown away) so that it is warm where the single stream "
-        "would be; 1 solves it in this process",
+        help="workers (default: one per core): a recording is split into N contiguous "
+        "chunks, each but the first starting a little earlier (a lead-in of frames, solved "
+        "and thrown away) so that it is warm where the single stream would be; the batched "
+        "backend solves them in N threads of this process (its compiled kernel runs without "
+        "the GIL), placo in N worker processes; 1 solves it in this process",
     )
 
 

@@ -440,7 +440,7 @@ def _finger_value(coupling: Coupling, what: str, finger: str) -> float:
 
 BACKENDS = ("auto", "placo", "batched")
 """The backends of an offline solve (``coupled-ik solve --backend``, ``Pipeline(backend=)``):
-``auto`` (batched where it solves the problem exactly, else the solver as given), ``placo``
+``auto`` (batched where it solves the same problem, else the solver as given), ``placo``
 (the solver as given) or ``batched`` (this module's :class:`BatchedSolver` on its estimator)."""
 
 
@@ -450,7 +450,7 @@ def _compiled_kernel() -> bool:
 
 
 def batch_problem(solver: Any) -> str | None:
-    """Why the batched backend cannot solve ``solver``'s problem exactly, or None: a solver
+    """Why the batched backend cannot solve ``solver``'s problem, or None: a solver
     other than :class:`~coupled_ik.ik.coupled.CoupledSolver`, an estimator feature
     :class:`BatchedSolver` does not solve (:func:`unsupported`), or a hand without a profile
     (its cold seed is the closed form)."""
@@ -476,7 +476,7 @@ def batch_backend(solver: Any, backend: str = "auto") -> Any:
     estimator to batch). ``"auto"``: batched where :func:`batch_problem` finds nothing in the
     way (the same answers, ``benchmarks/results/batched.md``) and the compiled kernel can run
     (numba, the ``fast`` extra; the numpy lockstep is slower than PlaCo's loop), else
-    ``solver`` itself: never an approximation.
+    ``solver`` itself: never a different problem.
 
     Raises:
         CoupledIKError: an unknown backend; with ``"batched"``, a solver it cannot batch or

@@ -265,17 +265,16 @@ def test_noise_scale_leaves_out_the_residuals_the_fit_absorbed():
 
 
 def test_coupling_weights_as_arrays_are_the_couplings_own():
-    """The residuals' IRLS weights, computed for every frame at once, are
-    ``Coupling.irls_weight`` of each residual: Cauchy, Huber, Gaussian, a finger without."""
-    from coupled_ik.ik.adaptive_residuals import _irls_weights
-
+    """The IRLS weights of an array of residuals (the adaptive residuals' every frame at
+    once) are ``Coupling.irls_weight`` of each residual: Cauchy, Huber, Gaussian, a finger
+    without."""
     e = np.radians(np.r_[-40.0, -3.0, 0.0, 0.5, 2.0, 7.5, 60.0])
     sigmas = {"index": 6.0, "middle": 15.0, "ring": 30.0, "little": math.inf}
     for robust in ("cauchy", "huber", None):
         c = Coupling(ratio=0.7, sigma_deg=sigmas, robust=robust)
         for f in sigmas:
             want = [c.irls_weight(float(x), f) for x in e]
-            assert _irls_weights(c, f, e).tolist() == want
+            assert c.irls_weight(e, f).tolist() == want
 
 
 def test_residuals_of_one_digit_are_its_rows_of_all(hand, free):

@@ -209,24 +209,9 @@ def _coupling_precision(coupling: Coupling, finger: str, ratio: float, q: np.nda
     i_pip = names.index(naming.hand_joint(finger, "middle"))
     i_dip = names.index(naming.hand_joint(finger, "distal"))
     e = q[:, i_dip] - ratio * q[:, i_pip]
-    wc = _irls_weights(coupling, finger, e)
+    wc = coupling.irls_weight(e, finger)
     g = np.array([0.0, 0.0, -ratio, 1.0])
     return wc[:, None, None] * np.outer(g, g)[None]
-
-
-def _irls_weights(coupling: Coupling, finger: str, e: np.ndarray) -> np.ndarray:
-    """:meth:`Coupling.irls_weight` of ``finger`` at each residual ``e`` (K,) (rad), as array
-    operations (the same arithmetic, the same values, without a Python loop over frames)."""
-    w = coupling.weight_of(finger)
-    if coupling.robust is None or w == 0.0:
-        return np.full(len(e), w)
-    k = coupling.knee_of(finger)
-    if coupling.robust == "cauchy":
-        u = e / k
-        return w / (1.0 + u * u)
-    a = np.abs(e)
-    with np.errstate(divide="ignore"):
-        return np.where(a <= k, w, w * k / a)
 
 
 def _assemble(parts, dip_sd, q, ok, joint_sd, names, rate_hz) -> Residuals:

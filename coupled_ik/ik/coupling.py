@@ -5,6 +5,9 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
 
 from coupled_ik.errors import CoupledIKError, UnknownNameError
 from coupled_ik.naming import LONG_FINGERS
@@ -133,19 +136,25 @@ class Coupling:
         sigma for all fingers)."""
         return self.scale * self._one_sigma("knee") * _DEG
 
-    def irls_weight(self, residual: float, finger: str | None = None) -> float:
+    def irls_weight(self, residual: Any, finger: str | None = None) -> Any:
         """The coupling's weight (1/rad^2) at a residual ``q_dip - ratio * q_pip`` (rad) of
         ``finger`` (None: the one sigma of all): the constant weight without ``robust``,
-        else its IRLS reweighting."""
+        else its IRLS reweighting. ``residual`` a float (the solvers' frame by frame) or an
+        array of them (the weights then an array of its shape, the same values)."""
         w = self.weight if finger is None else self.weight_of(finger)
+        scalar = np.ndim(residual) == 0
         if self.robust is None or w == 0.0:
-            return w
+            return w if scalar else np.full(np.shape(residual), w)
         k = self.knee if finger is None else self.knee_of(finger)
         if self.robust == "cauchy":
             u = residual / k
             return w / (1.0 + u * u)
-        a = abs(residual)
-        return w if a <= k else w * k / a
+        if scalar:
+            a = abs(residual)
+            return w if a <= k else w * k / a
+        a = np.abs(residual)
+        with np.errstate(divide="ignore"):
+            return np.where(a <= k, w, w * k / a)
 
     def cost(self, residual: float, finger: str | None = None) -> float:
         """The coupling's cost at a residual (rad) of ``finger`` (None: the one sigma of

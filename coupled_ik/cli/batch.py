@@ -20,10 +20,7 @@ JOBS_HELP = (
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    solve.add_arguments(p)  # --force, --backend and --jobs among them
-    for action in p._actions:  # -j means workers over the recordings here
-        if action.dest == "jobs":
-            action.help = JOBS_HELP
+    solve.add_arguments(p, jobs_help=JOBS_HELP)  # --force, --backend and --jobs among them
     g = p.add_argument_group("batch")
     g.add_argument(
         "--scheduler",

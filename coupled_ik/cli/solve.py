@@ -25,9 +25,10 @@ CONVERGED_FRACTION = 0.5
 fails): the angles of frames that did not converge are the solver's best effort only."""
 
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
+def add_arguments(p: argparse.ArgumentParser, jobs_help: str | None = None) -> None:
+    """solve's options on ``p``; ``jobs_help``: another help text of ``-j`` (batch's)."""
     _io_arguments(p)
-    _run_arguments(p)
+    _run_arguments(p, jobs_help)
     _add_force(p)
     common.add_estimation_arguments(p)
 
@@ -67,7 +68,17 @@ def _io_arguments(p: argparse.ArgumentParser) -> None:
     common.add_sensors_option(p)
 
 
-def _run_arguments(p: argparse.ArgumentParser) -> None:
+JOBS_HELP = (
+    "workers (default: one per core): a recording is split into N contiguous "
+    "chunks, each but the first starting a little earlier (a lead-in of frames, solved "
+    "and thrown away) so that it is warm where the single stream would be; the batched "
+    "backend solves them in N threads of this process (its compiled kernel runs without "
+    "the GIL), placo in N worker processes; 1 solves it in this process"
+)
+"""The help text of solve's ``-j``."""
+
+
+def _run_arguments(p: argparse.ArgumentParser, jobs_help: str | None = None) -> None:
     """How the run treats bad frames and warnings, and what solves it where."""
     p.add_argument(
         "--on-invalid",
@@ -103,11 +114,7 @@ def _run_arguments(p: argparse.ArgumentParser) -> None:
         type=_jobs,
         default=None,
         metavar="N",
-        help="workers (default: one per core): a recording is split into N contiguous "
-        "chunks, each but the first starting a little earlier (a lead-in of frames, solved "
-        "and thrown away) so that it is warm where the single stream would be; the batched "
-        "backend solves them in N threads of this process (its compiled kernel runs without "
-        "the GIL), placo in N worker processes; 1 solves it in this process",
+        help=jobs_help or JOBS_HELP,
     )
 
 

@@ -60,3 +60,34 @@ def test_a_bad_file_gets_the_full_readers_message(recording, tmp_path):
     assert "time" in str(info.value)
     assert not (tmp_path / "o.csv").exists()
     assert [p.name for p in tmp_path.iterdir()] == ["bad.csv"]  # no temporary file left
+
+
+def test_a_parquet_chunk_reads_from_its_own_row_group(recording, tmp_path):
+    """A chunk of a Parquet recording starts reading at the row group of the row before it
+    (parts._rows): its rows are the recording's rows, and a bad time in a later row group is
+    caught by the chunk that reads it."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from coupled_ik.pipeline import parts
+
+    table = pq.read_table(recording / "r.parquet")
+    src = tmp_path / "groups.parquet"
+    pq.write_table(table, src, row_group_size=600)  # 3001 rows: six groups
+    assert pq.ParquetFile(src).metadata.num_row_groups == 6
+    whole = read_recording(src)
+    got = list(parts._rows(src, 1900, 2700))  # starts in group 3 (row 1899), ends in group 4
+    assert sum(len(r) for r in got) == 800
+    np.testing.assert_array_equal(np.concatenate([r.time for r in got]), whole.time[1900:2700])
+    for name in whole.columns:
+        np.testing.assert_array_equal(
+            np.concatenate([r.columns[name] for r in got]), whole.columns[name][1900:2700]
+        )
+    t = whole.time.copy()
+    t[1500] = t[1498]  # time goes back inside group 2
+    bad = tmp_path / "bad.parquet"
+    pq.write_table(table.set_column(0, "time", pa.array(t)), bad, row_group_size=600)
+    assert table.column_names[0] == "time"
+    with pytest.raises(RecordingError):
+        list(parts._rows(bad, 1200, 1800))
+    assert sum(len(r) for r in parts._rows(bad, 1900, 2700)) == 800  # a chunk past it reads on
